@@ -1,0 +1,66 @@
+"""Typed, validated configuration files (scenarios, planner profiles, experiments).
+
+Every file type is a pydantic model deriving from :class:`StrictModel` (unknown keys are errors) and
+is read with :func:`load_yaml`, which turns any problem into a :class:`~uncle_exec.errors.ConfigError`
+whose message names the file, the key and what was expected.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, TypeVar
+
+import yaml
+from pydantic import BaseModel, ConfigDict, ValidationError
+
+from .errors import ConfigError
+
+M = TypeVar("M", bound=BaseModel)
+
+
+class StrictModel(BaseModel):
+    """Base for config sections: unknown keys rejected, values validated on assignment."""
+
+    model_config = ConfigDict(extra="forbid", validate_assignment=True, frozen=False)
+
+
+def _describe(err: dict[str, Any]) -> str:
+    loc = ".".join(str(p) for p in err.get("loc", ())) or "<top level>"
+    kind = err.get("type", "")
+    msg = err.get("msg", "invalid value")
+    if kind == "extra_forbidden":
+        return f"unknown key '{loc}'"
+    if kind == "missing":
+        return f"missing key '{loc}'"
+    value = err.get("input")
+    shown = f" (got {value!r})" if value is not None and not isinstance(value, dict) else ""
+    return f"key '{loc}': {msg}{shown}"
+
+
+def validate_mapping(data: Any, model: type[M], source: str) -> M:
+    """Validate an already-parsed mapping; ``source`` names it in errors."""
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"{source}: expected a mapping at the top level, got {type(data).__name__}")
+    try:
+        return model.model_validate(data)
+    except ValidationError as exc:
+        lines = [_describe(e) for e in exc.errors()]
+        raise ConfigError(f"{source}: " + "; ".join(lines)) from None
+
+
+def load_yaml(path: str | Path, model: type[M]) -> M:
+    """Read ``path`` (YAML) into ``model``.
+
+    Raises:
+        ConfigError: missing file, YAML syntax error, unknown key, wrong type or out-of-range value.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"{p}: file not found")
+    try:
+        data = yaml.safe_load(p.read_text())
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{p}: not valid YAML: {exc}") from None
+    return validate_mapping(data, model, str(p))
