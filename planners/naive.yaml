@@ -1,0 +1,25 @@
+# Naive planning (the paper's baseline): neighbouring fruit are not modelled; otherwise identical to
+# fruit_aware so that the comparison isolates the obstacle model.
+name: naive
+planner: RRTConnect
+range: 0.0               # rad; 0 = OMPL default
+time_budget: 1.0         # s per query (IK + planning + checks)
+simplify_time: 0.05      # s
+try_straight_line: true
+motion_resolution: 0.002 # m: no robot point moves more than this between checked states
+margin: 0.002            # m kept from every modelled obstacle
+clearance: 0.005         # m inflation of fruit obstacles
+obstacles: [static, stem]  # the baseline ignores neighbouring fruit
+obstacle_representation: sphere
+standoff: 0.08           # m pre-grasp distance along -approach (fingers 32.5 mm past the TCP + 25 mm fruit radius + margin)
+lift_back: 0.04          # m detach pull along -approach
+lift_up: 0.02            # m and upwards
+retreat: 0.08            # m further back after the lift
+cartesian_step: 0.005    # m between IK waypoints on straight Cartesian moves
+seed: 0
+ik:
+  restarts: 8
+  max_iterations: 100
+  damping: 0.001
+  position_tolerance: 0.0001
+  rotation_tolerance: 0.001

@@ -1,0 +1,85 @@
+"""The completion commands (train with checkpoints / resume, eval --json) and the benchmark."""
+
+import argparse
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from uncle_exec.grasping.bench_completion import register_bench_completion, run_bench
+from uncle_exec.grasping.cli_completion import register_completion
+
+
+def _parser():
+    p = argparse.ArgumentParser()
+    sub = p.add_subparsers(dest="command")
+    register_completion(sub)
+    bench = sub.add_parser("bench").add_subparsers(dest="bench")
+    register_bench_completion(bench)
+    return p
+
+
+def _run(argv):
+    args = _parser().parse_args(argv)
+    return args.func(args)
+
+
+TINY = "n_train: 24\nn_val: 4\nbatch_size: 4\ncheckpoint_every: 2\nval_every: 2\nloss_points: 256\nthreads: 1\n"
+
+
+def test_train_is_reproducible_and_resumable(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("UNCLE_EXEC_CACHE", str(tmp_path / "cache"))
+    cfg = tmp_path / "tiny.yaml"
+    cfg.write_text(TINY)
+    threads = torch.get_num_threads()
+    try:
+        assert _run(["completion", "train", "--config", str(cfg), "--steps", "4", "--out", str(tmp_path / "a"), "--json"]) == 0
+        full = json.loads(capsys.readouterr().out)
+        assert _run(["completion", "train", "--config", str(cfg), "--steps", "2", "--out", str(tmp_path / "b"), "--json"]) == 0
+        capsys.readouterr()
+        # continue b's run from its step-2 checkpoint up to 4 steps
+        assert _run(["completion", "train", "--config", str(cfg), "--steps", "4", "--out", str(tmp_path / "b"),
+                     "--resume", "--json"]) == 0
+        resumed = json.loads(capsys.readouterr().out)
+    finally:
+        torch.set_num_threads(threads)
+    assert full["steps"] == resumed["steps"] == 4
+    wa = torch.load(tmp_path / "a" / "completion_pcn.pt", weights_only=True)["model"]
+    wb = torch.load(tmp_path / "b" / "completion_pcn.pt", weights_only=True)["model"]
+    for k in wa:
+        torch.testing.assert_close(wa[k], wb[k], rtol=1e-5, atol=1e-6)
+    assert full["val_cd_mm"] == pytest.approx(resumed["val_cd_mm"], rel=1e-4)
+
+
+def test_resume_without_checkpoint_is_a_user_error(tmp_path, monkeypatch):
+    from uncle_exec.errors import UserError
+
+    monkeypatch.setenv("UNCLE_EXEC_CACHE", str(tmp_path / "cache"))
+    cfg = tmp_path / "tiny.yaml"
+    cfg.write_text(TINY)
+    with pytest.raises(UserError, match="no checkpoint"):
+        _run(["completion", "train", "--config", str(cfg), "--out", str(tmp_path / "x"), "--resume"])
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("stepz: 3\n")
+    with pytest.raises(UserError, match="stepz"):
+        _run(["completion", "train", "--config", str(bad)])
+
+
+def test_eval_json_and_figure(tmp_path, capsys):
+    fig = tmp_path / "eval.png"
+    assert _run(["completion", "eval", "-n", "3", "-k", "4", "--figure", str(fig), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert fig.is_file() and fig.stat().st_size > 1000
+    assert [lv["alpha"] for lv in out["levels"]] == [0.0, 0.1, 0.2, 0.3, 0.4]
+    for lv in out["levels"]:
+        assert lv["n"] == 3 and lv["cd_completion"] > 0 and lv["U_mean_m"] > 0
+        assert lv["U_mean_norm"] == pytest.approx(lv["U_mean_m"] / 0.02)
+
+
+def test_bench(capsys):
+    r = run_bench(k=4, repeats=2)
+    assert r["mc_median_s"] > 0 and r["det_median_s"] > 0 and r["n_points"] == 2048
+    assert _run(["bench", "completion", "-k", "3", "--repeats", "1", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["k"] == 3 and np.isfinite(out["mc_median_s"])

@@ -1,0 +1,217 @@
+"""Training of the completion network (``uncle-exec completion train``), reproducible and resumable.
+
+Data: :func:`~uncle_exec.grasping.completion_data.cached_split` pairs (seed 1748 as in the paper),
+normalised exactly as at inference (:func:`~uncle_exec.grasping.completion.normalise`, with the true
+viewing direction jittered by ``view_jitter_deg``). Loss: Chamfer-L1 of the coarse and of the fine
+output against the ground-truth surface (a random ``loss_points`` subset per step). Adam, step decay
+of the learning rate (×``lr_decay`` every ``decay_every`` steps), dropout active throughout.
+
+Checkpoints (model, optimiser, step, RNG states) are written to ``out_dir/checkpoint.pt`` every
+``checkpoint_every`` steps; ``resume=True`` continues from there with the same batches. The final
+weights (float32 state dict, config, normalisation, metrics) go to ``out_dir/completion_pcn.pt``.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..config import StrictModel
+from ..errors import UserError
+from .completion import NORM_SCALE, normalise
+from .completion_data import PAPER_SEED, PairBatch, ViewConfig, cached_split
+
+log = logging.getLogger(__name__)
+
+
+class TrainConfig(StrictModel):
+    """Training hyper-parameters (also readable from YAML with ``--config``)."""
+
+    seed: int = PAPER_SEED
+    n_train: int = 5000
+    n_val: int = 200
+    steps: int = 1000
+    batch_size: int = 16
+    lr: float = 1e-3
+    lr_decay: float = 0.7
+    decay_every: int = 250
+    loss_points: int = 1024
+    view_jitter_deg: float = 8.0
+    leaf_scale_range: tuple[float, float] = (0.25, 1.25)
+    checkpoint_every: int = 100
+    val_every: int = 250
+    threads: int = 2
+
+
+@dataclass
+class TrainResult:
+    """What a training run produced."""
+
+    weights: Path
+    steps: int
+    seconds: float
+    final_loss: float
+    val_cd_mm: float
+    history: list[dict] = field(default_factory=list)
+
+
+def normalised_arrays(batch: PairBatch, jitter_deg: float, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """(x (B,P,3), y (B,N,3)) float32: partial and ground truth in the model's normalised frame."""
+    xs, ys = [], []
+    for p, g, v in zip(batch.partial, batch.gt, batch.view_dir):
+        yaw = np.radians(jitter_deg) * rng.standard_normal()
+        c, s = np.cos(yaw), np.sin(yaw)
+        vj = np.array([c * v[0] - s * v[1], s * v[0] + c * v[1], v[2]])
+        x, centre, R = normalise(p.astype(float), vj)
+        xs.append(x)
+        ys.append((g.astype(float) - centre) @ R.T / NORM_SCALE)
+    return np.stack(xs).astype(np.float32), np.stack(ys).astype(np.float32)
+
+
+def _view_config(cfg: TrainConfig) -> ViewConfig:
+    return ViewConfig(leaf_scale_range=tuple(cfg.leaf_scale_range))
+
+
+def validation_cd_mm(net, x_val, y_val, batch: int = 50) -> float:
+    """Mean Chamfer-L1 [mm] of the deterministic fine output on normalised validation arrays."""
+    import torch
+
+    from .completion_net import chamfer_l1
+
+    was = net.training
+    net.eval()
+    out = []
+    with torch.inference_mode():
+        for i in range(0, len(x_val), batch):
+            _, fine = net(torch.from_numpy(x_val[i : i + batch]))
+            out.append(chamfer_l1(fine, torch.from_numpy(y_val[i : i + batch])))
+    net.train(was)
+    return float(torch.cat(out).mean()) * NORM_SCALE * 1e3
+
+
+def train(cfg: TrainConfig, out_dir: Path, resume: bool = False, cache: Path | None = None, show_progress: bool = True) -> TrainResult:
+    """Train (or resume) and write ``out_dir/completion_pcn.pt``; see module docstring."""
+    import torch
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+    from ..console import err
+    from .completion_net import CompletionNet, NetConfig, chamfer_l1
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    ckpt_path = out_dir / "checkpoint.pt"
+    torch.set_num_threads(int(cfg.threads))
+    torch.manual_seed(cfg.seed)
+    vcfg = _view_config(cfg)
+    t_data = time.perf_counter()
+    train_b = cached_split("train", cfg.n_train, cfg.seed, vcfg, cache)
+    val_b = cached_split("val", cfg.n_val, cfg.seed, vcfg, cache)
+    x_tr, y_tr = normalised_arrays(train_b, cfg.view_jitter_deg, np.random.default_rng([cfg.seed, 10]))
+    x_val, y_val = normalised_arrays(val_b, 0.0, np.random.default_rng([cfg.seed, 11]))
+    log.info("data: %d train / %d val pairs in %.1f s", len(x_tr), len(x_val), time.perf_counter() - t_data)
+
+    net = CompletionNet(NetConfig())
+    opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, weight_decay=0.0)
+    sched = torch.optim.lr_scheduler.StepLR(opt, step_size=cfg.decay_every, gamma=cfg.lr_decay)
+    step, history, elapsed = 0, [], 0.0
+    if resume:
+        if not ckpt_path.is_file():
+            raise UserError(f"--resume: no checkpoint at {ckpt_path}")
+        ck = torch.load(ckpt_path, map_location="cpu", weights_only=False)
+        same = {k: v for k, v in ck["train_config"].items() if k != "steps"} == {
+            k: v for k, v in cfg.model_dump().items() if k != "steps"
+        }
+        if not same:  # only the number of steps may change (to extend a run)
+            raise UserError(f"--resume: {ckpt_path} was written with a different training config")
+        net.load_state_dict(ck["model"])
+        opt.load_state_dict(ck["optimizer"])
+        sched.load_state_dict(ck["scheduler"])
+        torch.set_rng_state(ck["torch_rng"])
+        step, history, elapsed = ck["step"], ck["history"], ck["seconds"]
+        log.info("resumed from step %d", step)
+    net.train()
+    n = len(x_tr)
+    steps_per_epoch = n // cfg.batch_size
+
+    def batch_indices(s: int) -> np.ndarray:
+        epoch, j = divmod(s, steps_per_epoch)
+        perm = np.random.default_rng([cfg.seed, 20, epoch]).permutation(n)
+        return perm[j * cfg.batch_size : (j + 1) * cfg.batch_size]
+
+    def save_checkpoint() -> None:
+        tmp = ckpt_path.with_suffix(".tmp")
+        torch.save(
+            {
+                "model": net.state_dict(),
+                "optimizer": opt.state_dict(),
+                "scheduler": sched.state_dict(),
+                "torch_rng": torch.get_rng_state(),
+                "step": step,
+                "history": history,
+                "seconds": elapsed,
+                "train_config": cfg.model_dump(),
+            },
+            tmp,
+        )
+        tmp.replace(ckpt_path)
+
+    columns = (
+        TextColumn("[bold]train"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("loss {task.fields[loss]:.4f}"),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+    )
+    loss_ema = float("nan")
+    t0 = time.perf_counter() - elapsed
+    with Progress(*columns, console=err, disable=not show_progress) as bar:
+        task = bar.add_task("train", total=cfg.steps, completed=step, loss=float("nan"))
+        while step < cfg.steps:
+            idx = batch_indices(step)
+            x = torch.from_numpy(x_tr[idx])
+            y = torch.from_numpy(y_tr[idx])
+            sub = torch.from_numpy(np.random.default_rng([cfg.seed, 30, step]).permutation(y.shape[1])[: cfg.loss_points])
+            ys = y[:, sub]
+            coarse, fine = net(x)
+            loss = chamfer_l1(coarse, ys).mean() + chamfer_l1(fine, ys).mean()
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            sched.step()
+            step += 1
+            lv = float(loss.detach())
+            loss_ema = lv if not np.isfinite(loss_ema) else 0.95 * loss_ema + 0.05 * lv
+            bar.update(task, advance=1, loss=loss_ema)
+            if step % cfg.val_every == 0 or step == cfg.steps:
+                vcd = validation_cd_mm(net, x_val, y_val)
+                history.append({"step": step, "loss": loss_ema, "val_cd_mm": vcd, "lr": sched.get_last_lr()[0]})
+                log.info("step %d loss %.4f val CD %.3f mm", step, loss_ema, vcd)
+            if step % cfg.checkpoint_every == 0 or step == cfg.steps:
+                elapsed = time.perf_counter() - t0
+                save_checkpoint()
+    elapsed = time.perf_counter() - t0
+    val_cd = history[-1]["val_cd_mm"] if history else validation_cd_mm(net, x_val, y_val)
+    weights = out_dir / "completion_pcn.pt"
+    meta = {
+        "train_config": cfg.model_dump(),
+        "view_config": asdict(vcfg),
+        "steps": step,
+        "epochs": step * cfg.batch_size / n,
+        "train_seconds": elapsed,
+        "final_loss": loss_ema,
+        "val_cd_mm": val_cd,
+        "history": history,
+        "torch": torch.__version__,
+    }
+    torch.save(
+        {"model": {k: v.detach().float().clone() for k, v in net.state_dict().items()}, "net_config": net.cfg.to_dict(),
+         "norm_scale": NORM_SCALE, "meta": meta},
+        weights,
+    )
+    log.info("wrote %s (val CD %.3f mm, %.0f s)", weights, val_cd, elapsed)
+    return TrainResult(weights=weights, steps=step, seconds=elapsed, final_loss=loss_ema, val_cd_mm=val_cd, history=history)

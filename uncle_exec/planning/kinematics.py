@@ -1,0 +1,152 @@
+"""Batched forward kinematics and a conservative sphere model of the Z1 harvester.
+
+:class:`BatchKinematics` evaluates the 6 joint frames of many configurations at once in numpy (the Z1
+is a serial chain of revolute joints about x, y or z); it is checked against pinocchio in the tests.
+:class:`SphereModel` covers every collision primitive of ``RobotModel.geom_model`` (cylinders and boxes)
+with spheres: each primitive lies inside the union of its spheres, so "spheres free" implies
+"primitives free" and the sphere test is a sound broad phase.
+
+Frames: everything in the robot base frame. Shapes: ``q`` (N, 6) → joint frames (N, 7, 4, 4) where
+index 0 is the base (identity) and index j the frame of ``joint{j}``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..robot import RobotModel
+
+
+def _axis_rotations(axis: int, angles: np.ndarray) -> np.ndarray:
+    """(N, 4, 4) rotations by ``angles`` (N,) about base axis 0/1/2."""
+    c, s = np.cos(angles), np.sin(angles)
+    R = np.zeros((len(angles), 4, 4))
+    R[:, 3, 3] = 1.0
+    i, j = [(1, 2), (2, 0), (0, 1)][axis]
+    R[:, axis, axis] = 1.0
+    R[:, i, i] = c
+    R[:, j, j] = c
+    R[:, i, j] = -s
+    R[:, j, i] = s
+    return R
+
+
+class BatchKinematics:
+    """Joint frames of the 6-DoF arm for many configurations (base frame)."""
+
+    def __init__(self, robot: RobotModel):
+        m = robot.pin_model
+        self.placements = [np.array(m.jointPlacements[j].homogeneous) for j in range(1, m.njoints)]
+        self.axes = []
+        for j in range(1, m.njoints):
+            short = m.joints[j].shortname()
+            if short not in ("JointModelRX", "JointModelRY", "JointModelRZ"):
+                raise ValueError(f"joint {m.names[j]}: unsupported joint type {short}")
+            self.axes.append("XYZ".index(short[-1]))
+        self.parents = [int(m.parents[j]) for j in range(m.njoints)]
+        if self.parents[1:] != list(range(m.njoints - 1)):
+            raise ValueError("BatchKinematics expects a serial chain")
+
+    def joint_frames(self, q: np.ndarray) -> np.ndarray:
+        """(N, 7, 4, 4) frames: [base, joint1 … joint6] for ``q`` (N, 6)."""
+        q = np.atleast_2d(np.asarray(q, dtype=float))
+        n = len(q)
+        out = np.empty((n, 7, 4, 4))
+        out[:, 0] = np.eye(4)
+        T = np.broadcast_to(np.eye(4), (n, 4, 4))
+        for k in range(6):
+            T = (T @ self.placements[k]) @ _axis_rotations(self.axes[k], q[:, k])
+            out[:, k + 1] = T
+        return out
+
+
+@dataclass
+class SphereModel:
+    """Spheres covering the robot's collision primitives.
+
+    Attributes:
+        joint: (S,) parent joint index (0 base … 6) of each sphere.
+        centre: (S, 3) sphere centre in its joint frame [m].
+        radius: (S,) [m].
+        geom: (S,) index into ``RobotModel.geom_model.geometryObjects`` the sphere covers.
+    """
+
+    joint: np.ndarray
+    centre: np.ndarray
+    radius: np.ndarray
+    geom: np.ndarray
+
+    @staticmethod
+    def from_robot(robot: RobotModel, max_overshoot: float = 0.5) -> SphereModel:
+        """Cover each cylinder / box with spheres along its longest axis.
+
+        ``max_overshoot``: half-spacing of the spheres along the axis as a fraction of the shape's
+        cross-section half-size (smaller = more, tighter spheres).
+        """
+        import coal
+
+        joints, centres, radii, geoms = [], [], [], []
+        for gi, go in enumerate(robot.geom_model.geometryObjects):
+            g = go.geometry
+            P = np.array(go.placement.homogeneous)
+            if isinstance(g, coal.Cylinder):
+                r, h = float(g.radius), 2.0 * float(g.halfLength)
+                half = np.array([r, r, h / 2.0])
+                cross = r
+            elif isinstance(g, coal.Box):
+                half = np.array(g.halfSide, dtype=float)
+                cross = None
+            else:  # convex hulls etc.: one bounding sphere from the AABB
+                g.computeLocalAABB()
+                lo, hi = np.array(g.aabb_local.min_), np.array(g.aabb_local.max_)
+                half = (hi - lo) / 2.0
+                P = P @ np.block([[np.eye(3), ((lo + hi) / 2.0)[:, None]], [np.zeros((1, 3)), np.ones((1, 1))]])
+                cross = None
+            ax = int(np.argmax(half))
+            others = [i for i in range(3) if i != ax]
+            cross_r = cross if cross is not None else float(np.linalg.norm(half[others]))
+            n = max(1, int(np.ceil(half[ax] / (max_overshoot * cross_r))))
+            step = 2.0 * half[ax] / n
+            rad = float(np.sqrt(cross_r**2 + (step / 2.0) ** 2))
+            for k in range(n):
+                local = np.zeros(3)
+                local[ax] = -half[ax] + step * (k + 0.5)
+                joints.append(int(go.parentJoint))
+                centres.append(P[:3, :3] @ local + P[:3, 3])
+                radii.append(rad)
+                geoms.append(gi)
+        return SphereModel(np.array(joints), np.array(centres), np.array(radii), np.array(geoms))
+
+    def world_centres(self, frames: np.ndarray) -> np.ndarray:
+        """(N, S, 3) sphere centres in the base frame from joint frames (N, 7, 4, 4)."""
+        out = np.empty((frames.shape[0], len(self.radius), 3))
+        for j in np.unique(self.joint):
+            idx = np.nonzero(self.joint == j)[0]
+            R, t = frames[:, j, :3, :3], frames[:, j, :3, 3]
+            out[:, idx] = np.matmul(R, self.centre[idx].T).transpose(0, 2, 1) + t[:, None, :]
+        return out
+
+    def subset(self, mask: np.ndarray) -> SphereModel:
+        return SphereModel(self.joint[mask], self.centre[mask], self.radius[mask], self.geom[mask])
+
+
+def displacement_weights(robot: RobotModel, spheres: SphereModel, extra_points: np.ndarray | None = None) -> np.ndarray:
+    """(6,) bound w_i [m/rad]: no robot point moves more than Σ_i w_i |Δq_i| along a straight joint-space edge.
+
+    w_i bounds the distance of any point on the links beyond joint i from joint i's axis, using the
+    chain of joint offsets (triangle inequality) plus each sphere's offset and radius.
+    ``extra_points`` (K, 4): (joint index, x, y, z) points with a radius to include, e.g. an attached fruit.
+    """
+    m = robot.pin_model
+    offs = [0.0] + [float(np.linalg.norm(m.jointPlacements[j].translation)) for j in range(1, m.njoints)]
+    reach = np.zeros(6)
+    items = [(int(j), np.linalg.norm(c) + r) for j, c, r in zip(spheres.joint, spheres.centre, spheres.radius)]
+    if extra_points is not None:
+        items += [(int(e[0]), float(np.linalg.norm(e[1:4]) + e[4])) for e in np.atleast_2d(extra_points)]
+    for i in range(1, 7):
+        for j, d in items:
+            if j >= i:
+                reach[i - 1] = max(reach[i - 1], sum(offs[i + 1 : j + 1]) + d)
+    return reach

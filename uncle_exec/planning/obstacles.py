@@ -1,0 +1,194 @@
+"""Obstacle shapes for the planner: fitting fruit clouds, coal objects, vectorised distance bounds.
+
+Every :class:`~uncle_exec.geometry.ObstacleSpec` can be turned into
+
+* a coal collision object (exact narrow phase), :func:`coal_shape`;
+* a numpy function giving a *lower bound* of the Euclidean distance from many points to the shape
+  (negative inside), :func:`distance_lower_bound`. Being a lower bound keeps the broad phase
+  conservative: a point farther than r from the bound is farther than r from the shape.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+
+from ..errors import UserError
+from ..geometry import ObstacleSpec, invert_pose, make_pose
+
+Representation = Literal["sphere", "ellipsoid", "hull"]
+
+
+class ObstacleError(UserError, ValueError):
+    """An obstacle cannot be built from the given data (the message says why)."""
+
+
+def fruit_obstacles_from_cloud(
+    points: np.ndarray, fruit_id: int, representation: Representation = "sphere", clearance: float = 0.005
+) -> ObstacleSpec:
+    """An obstacle for one fruit from its (partial or completed) cloud, inflated by ``clearance``.
+
+    Args:
+        points: (N, 3) world-frame points [m], N ≥ 4 and finite.
+        fruit_id: the fruit the obstacle stands for.
+        representation: ``sphere`` (bounding sphere about the centroid), ``ellipsoid`` (PCA axes,
+            semi-axes scaled so that every point is inside) or ``hull`` (convex hull, vertices pushed
+            out from the centroid by ``clearance``).
+        clearance: inflation [m], ≥ 0.
+
+    Returns:
+        ``ObstacleSpec(kind="fruit", name=f"fruit_{fruit_id}")`` in the world frame.
+
+    Raises:
+        ObstacleError: too few points, NaN/inf, negative clearance or unknown representation.
+    """
+    pts = np.asarray(points, dtype=float)
+    if pts.ndim != 2 or pts.shape[1] != 3:
+        raise ObstacleError(f"fruit {fruit_id}: expected points of shape (N, 3), got {pts.shape}")
+    if len(pts) < 4:
+        raise ObstacleError(f"fruit {fruit_id}: need at least 4 points for an obstacle, got {len(pts)}")
+    if not np.all(np.isfinite(pts)):
+        raise ObstacleError(f"fruit {fruit_id}: cloud contains NaN or inf")
+    if clearance < 0:
+        raise ObstacleError(f"clearance must be >= 0, got {clearance}")
+    c = pts.mean(axis=0)
+    name = f"fruit_{fruit_id}"
+    if representation == "sphere":
+        r = float(np.linalg.norm(pts - c, axis=1).max()) + clearance
+        return ObstacleSpec(name, "fruit", "sphere", np.array([r]), make_pose(c), fruit_id=fruit_id)
+    if representation == "ellipsoid":
+        d = pts - c
+        _, _, vt = np.linalg.svd(d, full_matrices=False)
+        R = vt.T
+        if np.linalg.det(R) < 0:
+            R[:, 2] *= -1
+        local = d @ R
+        semi = np.maximum(np.abs(local).max(axis=0), 1e-3)
+        scale = float(np.sqrt(((local / semi) ** 2).sum(axis=1)).max())  # all points inside after scaling
+        semi = semi * max(scale, 1.0) + clearance
+        T = np.eye(4)
+        T[:3, :3] = R
+        T[:3, 3] = c
+        return ObstacleSpec(name, "fruit", "ellipsoid", semi, T, fruit_id=fruit_id)
+    if representation == "hull":
+        from scipy.spatial import ConvexHull, QhullError
+
+        try:
+            hull = ConvexHull(pts)
+        except QhullError:
+            hull = ConvexHull(pts, qhull_options="QJ")
+        v = pts[hull.vertices] - c
+        n = np.linalg.norm(v, axis=1, keepdims=True)
+        v = v + clearance * v / np.maximum(n, 1e-9)
+        return ObstacleSpec(name, "fruit", "hull", np.zeros(3), make_pose(c), vertices=v, fruit_id=fruit_id)
+    raise ObstacleError(f"unknown obstacle representation {representation!r}; expected sphere, ellipsoid or hull")
+
+
+def bounding_radius(spec: ObstacleSpec) -> float:
+    """Radius [m] of a sphere about ``spec.pose``'s origin that contains the shape."""
+    s = np.asarray(spec.size, dtype=float)
+    if spec.shape == "sphere":
+        return float(s[0])
+    if spec.shape == "box":
+        return float(np.linalg.norm(s[:3]))
+    if spec.shape in ("cylinder", "capsule"):
+        extra = s[0] if spec.shape == "capsule" else 0.0
+        return float(np.hypot(s[0], s[1] / 2.0) + extra)
+    if spec.shape == "ellipsoid":
+        return float(s.max())
+    if spec.shape == "hull":
+        return float(np.linalg.norm(spec.vertices, axis=1).max())
+    raise ObstacleError(f"{spec.name}: unknown shape {spec.shape!r}")
+
+
+def validate_spec(spec: ObstacleSpec) -> None:
+    """Raise :class:`ObstacleError` for a malformed spec (wrong size length, non-positive sizes, bad pose)."""
+    need = {"box": 3, "sphere": 1, "cylinder": 2, "capsule": 2, "ellipsoid": 3, "hull": 0}
+    if spec.shape not in need:
+        raise ObstacleError(f"{spec.name}: unknown shape {spec.shape!r}")
+    s = np.atleast_1d(np.asarray(spec.size, dtype=float))
+    if spec.shape == "hull":
+        v = None if spec.vertices is None else np.asarray(spec.vertices, dtype=float)
+        if v is None or v.ndim != 2 or v.shape[1] != 3 or len(v) < 4 or not np.all(np.isfinite(v)):
+            raise ObstacleError(f"{spec.name}: hull needs (V>=4, 3) finite vertices")
+    elif len(s) < need[spec.shape] or not np.all(np.isfinite(s)) or np.any(s[: need[spec.shape]] <= 0):
+        raise ObstacleError(f"{spec.name}: {spec.shape} needs {need[spec.shape]} positive sizes, got {s}")
+    T = np.asarray(spec.pose, dtype=float)
+    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        raise ObstacleError(f"{spec.name}: pose must be a finite (4, 4) matrix")
+
+
+def coal_shape(spec: ObstacleSpec):
+    """The coal geometry of ``spec`` in its local frame (cylinder/capsule axis z, like coal)."""
+    import coal
+
+    s = np.asarray(spec.size, dtype=float)
+    if spec.shape == "sphere":
+        return coal.Sphere(float(s[0]))
+    if spec.shape == "box":
+        return coal.Box(*(2.0 * s[:3]).tolist())
+    if spec.shape == "cylinder":
+        return coal.Cylinder(float(s[0]), float(s[1]))
+    if spec.shape == "capsule":
+        return coal.Capsule(float(s[0]), float(s[1]))
+    if spec.shape == "ellipsoid":
+        return coal.Ellipsoid(*s[:3].tolist())
+    if spec.shape == "hull":
+        from coal import StdVec_Vec3s
+
+        verts = StdVec_Vec3s()
+        for v in np.asarray(spec.vertices, dtype=float):
+            verts.append(v)
+        return coal.Convex.convexHull(verts, False, None)
+    raise ObstacleError(f"{spec.name}: unknown shape {spec.shape!r}")
+
+
+def _hull_planes(vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    from scipy.spatial import ConvexHull, QhullError
+
+    try:
+        h = ConvexHull(vertices)
+    except QhullError:
+        h = ConvexHull(vertices, qhull_options="QJ")
+    return h.equations[:, :3].copy(), h.equations[:, 3].copy()
+
+
+class DistanceBound:
+    """Vectorised lower bound of the distance from points to one obstacle (frame of ``T_ref_obs``).
+
+    ``T_ref_obs`` maps the obstacle's local frame into the frame the query points are given in.
+    """
+
+    def __init__(self, spec: ObstacleSpec, T_ref_obs: np.ndarray):
+        self.shape = spec.shape
+        self.size = np.asarray(spec.size, dtype=float)
+        self.T_obs_ref = invert_pose(np.asarray(T_ref_obs, dtype=float))
+        self.centre = np.asarray(T_ref_obs, dtype=float)[:3, 3].copy()
+        self.bound_radius = bounding_radius(spec)
+        if spec.shape == "hull":
+            self.normals, self.offsets = _hull_planes(np.asarray(spec.vertices, dtype=float))
+
+    def __call__(self, points: np.ndarray) -> np.ndarray:
+        """Lower bound [m] of the distance from each of ``points`` (N, 3) to the shape, (N,)."""
+        if self.shape == "sphere":
+            return np.linalg.norm(points - self.centre, axis=-1) - self.size[0]
+        p = points @ self.T_obs_ref[:3, :3].T + self.T_obs_ref[:3, 3]
+        if self.shape == "box":
+            q = np.abs(p) - self.size[:3]
+            return np.linalg.norm(np.maximum(q, 0.0), axis=-1) + np.minimum(q.max(axis=-1), 0.0)
+        if self.shape == "cylinder":
+            r, h = self.size[0], self.size[1] / 2.0
+            q = np.stack([np.hypot(p[..., 0], p[..., 1]) - r, np.abs(p[..., 2]) - h], axis=-1)
+            return np.linalg.norm(np.maximum(q, 0.0), axis=-1) + np.minimum(q.max(axis=-1), 0.0)
+        if self.shape == "capsule":
+            r, h = self.size[0], self.size[1] / 2.0
+            z = np.clip(p[..., 2], -h, h)
+            return np.sqrt(p[..., 0] ** 2 + p[..., 1] ** 2 + (p[..., 2] - z) ** 2) - r
+        if self.shape == "ellipsoid":
+            # x -> x / a is (1 / a_min)-Lipschitz, so |p - y| >= a_min (|p / a| - 1) for y on the surface
+            s = np.linalg.norm(p / self.size[:3], axis=-1)
+            return self.size[:3].min() * (s - 1.0)
+        if self.shape == "hull":
+            return (p @ self.normals.T + self.offsets).max(axis=-1)
+        raise ObstacleError(f"unknown shape {self.shape!r}")

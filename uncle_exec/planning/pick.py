@@ -1,0 +1,313 @@
+"""``plan_pick`` and ``plan_place``: the planner's entry points.
+
+Frames: the scene, grasp and drop poses are in the world frame; internally everything is moved once
+into the robot base frame (``T_world_base``) and all joint paths are in ``ARM_JOINTS`` order [rad].
+
+A pick is four segments:
+
+* ``transit``  q_start → q_pregrasp, joint space (straight line, else OMPL); the target fruit is an
+  obstacle for every link;
+* ``approach`` pre-grasp → grasp, straight TCP line along the approach axis (IK every
+  ``cartesian_step``); the fingers may touch the target fruit, every other link may not;
+* ``lift``     grasp → grasp − lift_back·approach + lift_up·z (detach pull), fruit held at the TCP;
+* ``retreat``  further back along −approach, fruit held.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..geometry import ObstacleSpec, invert_pose, make_pose
+from ..robot import RobotModel
+from .collision import CheckContext, CheckStats, CollisionWorld
+from .ik import dls, solve_ik
+from .joint_planner import plan_joint_path
+from .obstacles import ObstacleError, bounding_radius
+from .profile import PlannerProfile, load_profile
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class PlanningScene:
+    """What the planner plans in.
+
+    Attributes:
+        robot: the loaded :class:`RobotModel`.
+        T_world_base: (4, 4) robot base pose in the world.
+        obstacles: every known obstacle (world frame); the profile picks the classes it models.
+        q_start: (6,) current arm configuration [rad].
+    """
+
+    robot: RobotModel
+    T_world_base: np.ndarray
+    obstacles: list[ObstacleSpec]
+    q_start: np.ndarray
+
+
+@dataclass
+class PathSegment:
+    """One joint path: ``name`` (transit/approach/lift/retreat/place) and waypoints ``q`` (n, 6) [rad]."""
+
+    name: str
+    q: np.ndarray
+
+
+@dataclass
+class PlanFailure:
+    """Why a query failed: ``stage`` (input, pregrasp, approach, lift, retreat, transit, place) and
+    ``reason`` (start_in_collision, goal_in_collision, unreachable, joint_limits, in_collision, timeout,
+    no_path, bad_input), with a human-readable ``detail``."""
+
+    stage: str
+    reason: str
+    detail: str = ""
+    timings: dict[str, float] = field(default_factory=dict)
+    checks: int = 0
+
+    def __str__(self) -> str:
+        return f"{self.stage}: {self.reason}" + (f" ({self.detail})" if self.detail else "")
+
+
+@dataclass
+class PickPlan:
+    """A planned pick.
+
+    Attributes:
+        segments: transit, approach, lift, retreat (in that order).
+        q_pregrasp, q_grasp, q_lift, q_retreat: (6,) key configurations.
+        timings: seconds per stage (ik, transit, approach, lift, retreat, total).
+        checks: collision states checked; narrow: exact coal calls among them.
+        method: ``straight`` or the OMPL planner used for the transit.
+        attached_radius: radius [m] of the fruit model held at the TCP after the grasp.
+        profile: profile name.
+    """
+
+    segments: list[PathSegment]
+    q_pregrasp: np.ndarray
+    q_grasp: np.ndarray
+    q_lift: np.ndarray
+    q_retreat: np.ndarray
+    timings: dict[str, float]
+    checks: int
+    narrow: int = 0
+    method: str = "straight"
+    attached_radius: float = 0.0
+    profile: str = ""
+
+    def segment(self, name: str) -> PathSegment:
+        return next(s for s in self.segments if s.name == name)
+
+    def full_path(self) -> np.ndarray:
+        """(n, 6) all segments joined (shared end points once)."""
+        parts = [self.segments[0].q] + [s.q[1:] for s in self.segments[1:]]
+        return np.concatenate(parts, axis=0)
+
+
+@dataclass
+class _Query:
+    world: CollisionWorld
+    profile: PlannerProfile
+    stats: CheckStats
+    deadline: float
+    rng: np.random.Generator
+
+
+def grasp_poses(T_world_grasp: np.ndarray, profile: PlannerProfile) -> dict[str, np.ndarray]:
+    """World TCP poses (4, 4) ``pregrasp``, ``grasp``, ``lift``, ``retreat`` for a grasp pose."""
+    T = np.asarray(T_world_grasp, dtype=float)
+    a = T[:3, 2]
+    out = {"grasp": T.copy()}
+    out["pregrasp"] = T.copy()
+    out["pregrasp"][:3, 3] -= profile.standoff * a
+    out["lift"] = T.copy()
+    out["lift"][:3, 3] += -profile.lift_back * a + np.array([0.0, 0.0, profile.lift_up])
+    out["retreat"] = out["lift"].copy()
+    out["retreat"][:3, 3] -= profile.retreat * a
+    return out
+
+
+def _check_pose(T: np.ndarray, what: str) -> str | None:
+    T = np.asarray(T, dtype=float)
+    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        return f"{what} must be a finite (4, 4) matrix"
+    R = T[:3, :3]
+    if np.abs(R.T @ R - np.eye(3)).max() > 1e-5 or np.linalg.det(R) < 0:
+        return f"{what} rotation is not orthonormal / right-handed"
+    return None
+
+
+def _world_for(scene: PlanningScene, profile: PlannerProfile, target_fruit_id: int | None,
+               target_centre: np.ndarray | None, target_radius: float | None):
+    """Collision world with the modelled obstacles; returns (world, target obstacle name or None)."""
+    specs = [s for s in scene.obstacles if profile.models_kind(s.kind) and not
+             (s.kind == "fruit" and s.fruit_id == target_fruit_id)]
+    target_name = None
+    if target_fruit_id is not None:
+        given = [s for s in scene.obstacles if s.kind == "fruit" and s.fruit_id == target_fruit_id]
+        if given:
+            specs += given
+            target_name = given[0].name
+        elif target_centre is not None:
+            target_name = f"fruit_{target_fruit_id}"
+            specs.append(ObstacleSpec(target_name, "fruit", "sphere", np.array([target_radius]),
+                                      make_pose(target_centre), fruit_id=target_fruit_id))
+    world = CollisionWorld(scene.robot, specs, scene.T_world_base, profile.margin, profile.motion_resolution)
+    return world, target_name
+
+
+def cartesian_line(robot: RobotModel, q0: np.ndarray, T_base_a: np.ndarray, T_base_b: np.ndarray,
+                   step: float) -> tuple[np.ndarray | None, str]:
+    """Joint waypoints (n, 6) following the straight TCP line a → b (rotation of b kept), from ``q0``.
+
+    ``q0`` must put the TCP at ``T_base_a``. Returns (None, reason) when a waypoint has no IK
+    solution or the arm would jump (> 0.25 rad on a joint between waypoints).
+    """
+    pa, pb = T_base_a[:3, 3], T_base_b[:3, 3]
+    n = max(1, int(np.ceil(np.linalg.norm(pb - pa) / step)))
+    qs = [np.asarray(q0, dtype=float)]
+    for k in range(1, n + 1):
+        T = T_base_b.copy()
+        T[:3, 3] = pa + (pb - pa) * k / n
+        q, ep, er, ok = dls(robot, T, qs[-1], max_iterations=50)
+        if not ok:
+            return None, f"no IK at {k}/{n} of the line ({ep * 1000:.1f} mm off)"
+        if np.abs(q - qs[-1]).max() > 0.25:
+            return None, f"the arm would jump {np.abs(q - qs[-1]).max():.2f} rad at {k}/{n} of the line"
+        qs.append(q)
+    return np.array(qs), ""
+
+
+def plan_pick(scene: PlanningScene, target_fruit_id: int, grasp, profile: PlannerProfile | str = "fruit_aware"
+              ) -> PickPlan | PlanFailure:
+    """Plan transit, approach, lift and retreat for ``grasp`` (a ``Grasp``: world ``pose`` (4, 4), ``width`` [m]).
+
+    Never raises for a bad grasp or an impossible query: returns :class:`PlanFailure` with the stage
+    and reason instead.
+    """
+    t_start = time.perf_counter()
+    profile = load_profile(profile)
+    timings: dict[str, float] = {}
+    stats = CheckStats()
+
+    def fail(stage: str, reason: str, detail: str = "") -> PlanFailure:
+        timings["total"] = time.perf_counter() - t_start
+        log.info("plan_pick fruit %s failed at %s: %s %s", target_fruit_id, stage, reason, detail)
+        return PlanFailure(stage, reason, detail, timings, stats.states)
+
+    robot = scene.robot
+    T_grasp = np.asarray(getattr(grasp, "pose", grasp), dtype=float)
+    msg = _check_pose(T_grasp, "grasp pose") or _check_pose(scene.T_world_base, "T_world_base")
+    q_start = np.asarray(scene.q_start, dtype=float)
+    if msg is None and (q_start.shape != (6,) or not np.all(np.isfinite(q_start))):
+        msg = f"q_start must be 6 finite joint values, got {q_start.shape}"
+    width = float(getattr(grasp, "width", robot.gripper_max_width / 2))
+    if msg is None and not (0.0 < width <= robot.gripper_max_width):
+        msg = f"grasp width {width * 1000:.1f} mm outside the gripper's 0 … {robot.gripper_max_width * 1000:.0f} mm"
+    if msg:
+        return fail("input", "bad_input", msg)
+    try:
+        world, target_name = _world_for(scene, profile, target_fruit_id, T_grasp[:3, 3], width / 2.0)
+    except ObstacleError as exc:
+        return fail("input", "bad_input", str(exc))
+    target = next((o for o in world.obstacles if o.spec.name == target_name), None)
+    attached_r = (float(np.linalg.norm(target.spec.pose[:3, 3] - T_grasp[:3, 3])) + bounding_radius(target.spec)
+                  if target is not None else width / 2.0)
+    attached_r = min(attached_r, 0.05)
+    ctx_transit = CheckContext(label="transit")
+    ctx_approach = CheckContext(ignore=(target_name,) if target_name else (), label="approach")
+    ctx_held = CheckContext(ignore_all_links=(target_name,) if target_name else (), attached_radius=attached_r,
+                            label="lift")
+
+    T_bw = invert_pose(np.asarray(scene.T_world_base, dtype=float))
+    poses = {k: T_bw @ v for k, v in grasp_poses(T_grasp, profile).items()}
+    rng = np.random.default_rng(profile.seed)
+    ik = profile.ik
+    if not world.is_free(q_start, ctx_transit, stats):
+        hits = world.colliding_obstacles(q_start, ctx_transit)
+        return fail("transit", "start_in_collision", "start configuration collides with "
+                    + (", ".join(hits) or "joint limits"))
+
+    # 1. pre-grasp IK, nearest to the start, free for the transit context
+    t0 = time.perf_counter()
+    res = solve_ik(robot, poses["pregrasp"], q_start, rng, ik.restarts, ik.max_iterations, ik.damping,
+                   ik.position_tolerance, ik.rotation_tolerance,
+                   is_free=lambda q: world.is_free(q, ctx_transit, stats), extra_seeds=(robot.q_ready,))
+    timings["ik"] = time.perf_counter() - t0
+    if not res.ok:
+        return fail("pregrasp", res.reason or "unreachable", res.detail)
+    q_pre = res.q
+
+    # 2. straight approach, lift and retreat lines (IK chains) — each checked densely
+    segs = {}
+    q_from = q_pre
+    for name, a, b, ctx in (("approach", "pregrasp", "grasp", ctx_approach), ("lift", "grasp", "lift", ctx_held),
+                            ("retreat", "lift", "retreat", ctx_held)):
+        t0 = time.perf_counter()
+        path, why = cartesian_line(robot, q_from, poses[a], poses[b], profile.cartesian_step)
+        if path is None:
+            return fail(name, "unreachable", why)
+        if not world.check_path(path, ctx, stats):
+            timings[name] = time.perf_counter() - t0
+            bad = next((i for i, q in enumerate(path) if not world.is_free(q, ctx)), len(path) - 1)
+            hits = world.colliding_obstacles(path[bad], ctx)
+            return fail(name, "in_collision", f"{name} line hits {', '.join(hits) or 'an obstacle between waypoints'}")
+        timings[name] = time.perf_counter() - t0
+        segs[name] = path
+        q_from = path[-1]
+        if time.perf_counter() - t_start > profile.time_budget:
+            return fail(name, "timeout", f"budget {profile.time_budget:.2f} s spent")
+
+    # 3. transit to the pre-grasp
+    t0 = time.perf_counter()
+    remaining = profile.time_budget - (t0 - t_start)
+    jp = plan_joint_path(world, q_start, q_pre, ctx_transit, profile.planner, remaining, profile.simplify_time,
+                         profile.range, profile.try_straight_line, profile.seed, stats)
+    timings["transit"] = time.perf_counter() - t0
+    if jp.path is None:
+        return fail("transit", jp.reason or "no_path", jp.detail)
+    timings["total"] = time.perf_counter() - t_start
+    return PickPlan(
+        segments=[PathSegment("transit", jp.path)] + [PathSegment(n, segs[n]) for n in ("approach", "lift", "retreat")],
+        q_pregrasp=q_pre, q_grasp=segs["approach"][-1], q_lift=segs["lift"][-1], q_retreat=segs["retreat"][-1],
+        timings=timings, checks=stats.states, narrow=stats.narrow, method=jp.method, attached_radius=attached_r,
+        profile=profile.name,
+    )
+
+
+def plan_place(scene: PlanningScene, q_start: np.ndarray, T_world_drop: np.ndarray,
+               profile: PlannerProfile | str = "fruit_aware", attached_radius: float | None = None,
+               ) -> PathSegment | PlanFailure:
+    """Joint path (segment ``place``) from ``q_start`` to a TCP pose ``T_world_drop`` (4, 4) above the basket.
+
+    ``attached_radius``: radius [m] of the fruit held at the TCP (checked against the obstacles).
+    """
+    t_start = time.perf_counter()
+    profile = load_profile(profile)
+    stats = CheckStats()
+    msg = _check_pose(T_world_drop, "drop pose")
+    if msg:
+        return PlanFailure("place", "bad_input", msg)
+    try:
+        world, _ = _world_for(scene, profile, None, None, None)
+    except ObstacleError as exc:
+        return PlanFailure("input", "bad_input", str(exc))
+    ctx = CheckContext(attached_radius=attached_radius, label="place")
+    T = invert_pose(np.asarray(scene.T_world_base, dtype=float)) @ np.asarray(T_world_drop, dtype=float)
+    rng = np.random.default_rng(profile.seed)
+    ik = profile.ik
+    res = solve_ik(scene.robot, T, np.asarray(q_start, dtype=float), rng, ik.restarts, ik.max_iterations, ik.damping,
+                   ik.position_tolerance, ik.rotation_tolerance, is_free=lambda q: world.is_free(q, ctx, stats),
+                   extra_seeds=(scene.robot.q_ready,))
+    if not res.ok:
+        return PlanFailure("place", res.reason or "unreachable", res.detail)
+    remaining = profile.time_budget - (time.perf_counter() - t_start)
+    jp = plan_joint_path(world, q_start, res.q, ctx, profile.planner, remaining, profile.simplify_time,
+                         profile.range, profile.try_straight_line, profile.seed, stats)
+    if jp.path is None:
+        return PlanFailure("place", jp.reason or "no_path", jp.detail, checks=stats.states)
+    return PathSegment("place", jp.path)

@@ -1,0 +1,96 @@
+"""Planner profiles (``planners/*.yaml``): which obstacles are modelled, how, and the planner's budget.
+
+Distances in m, angles in rad, times in s.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Literal
+
+from pydantic import Field
+
+from ..config import StrictModel, load_yaml
+from ..paths import resolve_data_file
+
+PLANNERS = ("RRTConnect", "RRT", "RRTstar", "PRM", "KPIECE1", "BKPIECE1", "LBKPIECE1", "BITstar", "AORRTC")
+ObstacleClass = Literal["static", "stem", "fruit", "leaf"]
+
+
+class IKSettings(StrictModel):
+    """Damped-least-squares IK on the TCP."""
+
+    restarts: int = Field(8, ge=1, le=100, description="random restarts after the given seeds fail")
+    max_iterations: int = Field(100, ge=5, le=2000)
+    damping: float = Field(1e-3, gt=0, le=1.0)
+    position_tolerance: float = Field(1e-4, gt=0, le=0.01)
+    rotation_tolerance: float = Field(1e-3, gt=0, le=0.1)
+
+
+class PlannerProfile(StrictModel):
+    """One planner configuration.
+
+    Attributes:
+        name: label used in logs and tables.
+        planner: OMPL geometric planner used when the straight joint-space line is blocked.
+        range: OMPL extension range [rad of joint-space distance]; 0 lets OMPL choose.
+        time_budget: wall-clock budget of one ``plan_pick``/``plan_place`` query [s] (IK + OMPL + checks).
+        simplify_time: part of the budget OMPL may spend simplifying [s].
+        try_straight_line: try the straight joint-space line before calling OMPL.
+        motion_resolution: largest displacement of any robot point between two checked states [m];
+            the checked states keep ``motion_resolution / 2`` extra distance, so the continuous motion
+            between them is collision-free too.
+        margin: distance every robot link keeps from every modelled obstacle [m].
+        clearance: inflation of fruit obstacles built from clouds (:func:`fruit_obstacles_from_cloud`) [m].
+        obstacles: obstacle classes the planner models (the naive profile leaves out ``fruit``).
+        obstacle_representation: shape fitted to a fruit cloud.
+        standoff: pre-grasp distance back along the approach axis [m].
+        lift_back: detach pull back along −approach [m]; lift_up: and upwards (+z world) [m].
+        retreat: further move back along −approach after the lift [m].
+        cartesian_step: spacing of IK waypoints on the straight Cartesian approach / lift [m].
+        seed: OMPL / IK random seed.
+    """
+
+    name: str = "fruit_aware"
+    planner: Literal[PLANNERS] = "RRTConnect"  # type: ignore[valid-type]
+    range: float = Field(0.0, ge=0.0, le=10.0)
+    time_budget: float = Field(1.0, gt=0.0, le=120.0)
+    simplify_time: float = Field(0.05, ge=0.0, le=10.0)
+    try_straight_line: bool = True
+    motion_resolution: float = Field(0.002, gt=0.0, le=0.05)
+    margin: float = Field(0.002, ge=0.0, le=0.1)
+    clearance: float = Field(0.005, ge=0.0, le=0.1)
+    obstacles: list[ObstacleClass] = Field(default_factory=lambda: ["static", "stem", "fruit"])
+    obstacle_representation: Literal["sphere", "ellipsoid", "hull"] = "sphere"
+    standoff: float = Field(0.08, gt=0.0, le=0.5)
+    lift_back: float = Field(0.04, ge=0.0, le=0.3)
+    lift_up: float = Field(0.02, ge=0.0, le=0.3)
+    retreat: float = Field(0.08, ge=0.0, le=0.5)
+    cartesian_step: float = Field(0.005, gt=0.0, le=0.05)
+    seed: int = 0
+    ik: IKSettings = Field(default_factory=IKSettings)
+
+    def models_kind(self, kind: str) -> bool:
+        """True when obstacles of class ``kind`` (``ObstacleSpec.kind``) are part of the collision world."""
+        return kind in self.obstacles
+
+
+def load_profile(name_or_path: str | Path | PlannerProfile) -> PlannerProfile:
+    """Read a profile by name (``fruit_aware``, ``naive``) or path; a profile object passes through.
+
+    Raises:
+        ConfigError: missing file, unknown key, wrong type or out-of-range value (names file and key).
+    """
+    if isinstance(name_or_path, PlannerProfile):
+        return name_or_path
+    path = resolve_data_file(name_or_path, "planners")
+    try:
+        key = (str(Path(path).resolve()), Path(path).stat().st_mtime_ns)
+    except OSError:
+        return load_yaml(path, PlannerProfile)  # raises ConfigError "file not found"
+    if key not in _CACHE:
+        _CACHE[key] = load_yaml(path, PlannerProfile)
+    return _CACHE[key].model_copy(deep=True)
+
+
+_CACHE: dict[tuple[str, int], PlannerProfile] = {}

@@ -1,0 +1,135 @@
+"""``uncle-exec scene SCENARIO``: build a scenario, print its fruit, render or open it in the GUI."""
+
+from __future__ import annotations
+
+import logging
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..console import emit
+from ..errors import UserError
+
+log = logging.getLogger(__name__)
+
+
+def register(sub) -> None:
+    p = sub.add_parser("scene", help="build a scenario's greenhouse scene; print its fruit, render it or show it")
+    p.add_argument("scenario", nargs="?", default="greenhouse", help="scenario name or YAML path (default: greenhouse)")
+    p.add_argument("--seed", type=int, default=None, help="override the scenario's seed")
+    p.add_argument("--render", type=Path, default=None, metavar="OUT.png", help="write robot-camera + overview picture")
+    p.add_argument("--settle", type=float, default=0.0, metavar="S", help="simulate S seconds before reporting")
+    p.add_argument("--gui", action="store_true", help="open the PyBullet GUI (needs a display); close it to exit")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.set_defaults(func=run)
+
+
+def render_picture(world, out: Path) -> dict:
+    """Write one PNG with the robot camera (left) and an overview camera (right); returns pixel counts."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .camera import render, seg_body
+
+    cam = world.camera_spec()
+    rgb, _, seg = render(world.client, cam)
+    ov_rgb, _, _ = render(world.client, world.overview_camera_spec(), segmentation=False)
+    bodies = seg_body(seg)
+    visible = {f.fruit_id: int((bodies == f.body_id).sum()) for f in world.fruits}
+    fig, axes = plt.subplots(1, 2, figsize=(12.8, 4.8), dpi=100)
+    axes[0].imshow(rgb)
+    axes[0].set_title(f"robot camera ({world.scenario.camera.mount}, {cam.width}x{cam.height})")
+    axes[1].imshow(ov_rgb)
+    axes[1].set_title(f"overview: {world.scenario.name}, seed {world.seed}")
+    for a in axes:
+        a.axis("off")
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        fig.savefig(out)
+    except OSError as exc:
+        raise UserError(f"cannot write {out}: {exc}") from None
+    finally:
+        plt.close(fig)
+    return visible
+
+
+def run(args) -> int:
+    from .scene import World
+
+    if args.settle < 0:
+        raise UserError(f"--settle must be >= 0, got {args.settle}")
+    if args.render is not None and args.render.suffix.lower() != ".png":
+        raise UserError(f"--render expects a .png path, got {args.render}")
+    world = World.build(args.scenario, seed=args.seed, gui=args.gui)
+    try:
+        if args.settle:
+            world.settle(args.settle)
+        visible = render_picture(world, args.render) if args.render is not None else {}
+        base = world.T_world_base[:3, 3]
+        fruits = []
+        for f in world.fruits:
+            T = world.fruit_pose(f.fruit_id)
+            c = T[:3, :3] @ f.shape.centroid() + T[:3, 3]
+            fruits.append(
+                {
+                    "fruit_id": f.fruit_id,
+                    "kind": f.shape.kind,
+                    "length_mm": 1e3 * f.shape.length,
+                    "max_radius_mm": 1e3 * f.shape.max_radius,
+                    "mass_g": 1e3 * f.shape.mass,
+                    "centroid_world": c,
+                    "reach_m": float(np.linalg.norm(c - base)),
+                    "cluster": f.cluster,
+                    "break_force_n": f.break_force,
+                    "attached": world.fruit_attached(f.fruit_id),
+                    "visible_px": visible.get(f.fruit_id),
+                }
+            )
+        result = {
+            "scenario": world.scenario.name,
+            "seed": world.seed,
+            "build_seconds": world.build_seconds,
+            "render": str(args.render) if args.render else None,
+            "fruits": fruits,
+        }
+        rows = [
+            [
+                d["fruit_id"],
+                d["kind"],
+                d["length_mm"],
+                d["mass_g"],
+                *[round(float(v), 3) for v in d["centroid_world"]],
+                d["reach_m"],
+                d["cluster"],
+                d["break_force_n"],
+                d["visible_px"],
+            ]
+            for d in fruits
+        ]
+        title = f"{world.scenario.name} (seed {world.seed}), built in {world.build_seconds['total']:.2f} s"
+        if args.render:
+            title += f", picture: {args.render}"
+        emit(
+            result,
+            args.json,
+            title,
+            ["id", "kind", "L mm", "g", "x m", "y m", "z m", "reach m", "clu", "break N", "px"],
+            rows,
+        )
+        if args.gui:
+            import pybullet as p
+
+            log.info("GUI open; close the window to exit")
+            try:
+                while p.isConnected(world.client):
+                    world.step(4)
+                    time.sleep(4 * world.scenario.physics.timestep)
+            except p.error:
+                pass  # window closed
+    finally:
+        world.close()
+    return 0

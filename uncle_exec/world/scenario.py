@@ -1,0 +1,176 @@
+"""Scenario files (``scenarios/*.yaml``) validated into typed configuration.
+
+World frame: z up, floor at z = 0; the robot faces +x, the gutter runs along y in front of it.
+Every length is in metres, forces in newtons, times in seconds. Positions named ``*_base`` are in the
+robot base frame (``T_world_base`` is a pure translation to ``robot.base_position``).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Literal
+
+from pydantic import Field, model_validator
+
+from ..config import StrictModel, load_yaml
+from ..paths import resolve_data_file
+
+Vec3 = tuple[float, float, float]
+Range = tuple[float, float]
+
+
+def _check_range(r: Range, name: str) -> None:
+    if r[0] > r[1]:
+        raise ValueError(f"{name}: lower bound {r[0]} is above upper bound {r[1]}")
+
+
+class RobotSection(StrictModel):
+    """The Z1 on its pedestal: ``base_position`` is the arm's mounting face (world frame)."""
+
+    base_position: Vec3 = (0.0, 0.0, 0.75)
+    pedestal_size: Vec3 = Field((0.30, 0.30, 0.75), description="box under the arm: x, y, z full extents")
+    visual: bool = Field(False, description="load the arm's visual meshes (slower build, nicer pictures)")
+
+
+class GutterSection(StrictModel):
+    """A tabletop gutter along y; ``front_x`` is its front wall's outer face, ``top_z`` its lip height."""
+
+    front_x: float = Field(0.50, ge=0.2, le=1.0)
+    top_z: float = Field(1.00, ge=0.3, le=2.0)
+    width: float = Field(0.20, gt=0.05, le=0.6)
+    depth: float = Field(0.15, gt=0.03, le=0.5)
+    length: float = Field(1.20, gt=0.2, le=5.0)
+    wall: float = Field(0.008, gt=0.001, le=0.05, description="wall thickness")
+    table_height: float | None = Field(None, description="trestle height under the gutter (default: down to the floor)")
+
+
+class PlantsSection(StrictModel):
+    """Plants (crowns) evenly spaced along the gutter, each with leaves."""
+
+    count: int = Field(3, ge=1, le=20)
+    spacing: float = Field(0.18, gt=0.02, le=1.0)
+    stem_radius: float = Field(0.0025, gt=0.0005, le=0.02)
+
+
+class FruitSection(StrictModel):
+    """Hanging strawberries.
+
+    Fruit hang in ``clusters`` (round-robin assignment); neighbours in a cluster are ``gap`` apart
+    (horizontal clearance between their widest sections); clusters are spread along y over ``y_span``.
+    ``drop`` is how far the calyx hangs below the gutter lip; ``x_offset`` how far in front of the
+    front wall the fruit axis hangs (beyond the fruit's own radius).
+    """
+
+    count: int = Field(5, ge=1, le=30)
+    clusters: int = Field(5, ge=1, le=30)
+    gap: Range = Field((0.03, 0.08), description="within-cluster clearance [m]")
+    y_span: float = Field(0.30, gt=0.0, le=2.0)
+    drop: Range = (0.04, 0.10)
+    x_offset: Range = (0.003, 0.04)
+    break_force: Range = Field((6.0, 9.0), description="peduncle pull-off force [N]")
+    ripe_fraction: float = Field(1.0, ge=0.0, le=1.0)
+    reach: Range = Field((0.35, 0.60), description="allowed centroid distance from the robot base [m]")
+    peduncle_radius: float = Field(0.0015, gt=0.0003, le=0.01)
+
+    @model_validator(mode="after")
+    def _ranges(self) -> FruitSection:
+        for name in ("gap", "drop", "x_offset", "break_force", "reach"):
+            _check_range(getattr(self, name), name)
+        if self.gap[0] < 0 or self.drop[0] <= 0 or self.x_offset[0] < 0 or self.break_force[0] <= 0:
+            raise ValueError("gap, x_offset must be >= 0; drop and break_force must be > 0")
+        if self.clusters > self.count:
+            raise ValueError(f"clusters ({self.clusters}) cannot exceed count ({self.count})")
+        return self
+
+
+class LeavesSection(StrictModel):
+    """Leaves (thin boxes) on each plant, above and behind the gutter lip."""
+
+    per_plant: int = Field(3, ge=0, le=12)
+    size: Range = Field((0.05, 0.08), description="leaf length range [m]")
+    thickness: float = Field(0.002, gt=0.0, le=0.02)
+
+    @model_validator(mode="after")
+    def _ranges(self) -> LeavesSection:
+        _check_range(self.size, "size")
+        return self
+
+
+class CameraSection(StrictModel):
+    """RGB-D camera (RealSense D435i colour stream intrinsics by default).
+
+    ``mount: base`` places it at ``position_base`` looking at ``target_base`` (base frame);
+    ``mount: wrist`` places it at ``wrist_offset`` (TCP frame, looking along the TCP's +z).
+    """
+
+    mount: Literal["base", "wrist"] = "base"
+    width: int = Field(640, ge=16, le=4096)
+    height: int = Field(480, ge=16, le=4096)
+    fx: float = Field(615.0, gt=0.0)
+    fy: float = Field(615.0, gt=0.0)
+    cx: float | None = None
+    cy: float | None = None
+    near: float = Field(0.1, gt=0.0)
+    far: float = Field(3.0, gt=0.0)
+    position_base: Vec3 = (0.10, 0.0, 0.06)
+    target_base: Vec3 = (0.45, 0.0, 0.16)
+    wrist_offset: Vec3 = (0.0, -0.06, -0.08)
+    noise: bool = Field(False, description="apply the depth noise model in perception")
+
+    @model_validator(mode="after")
+    def _clip(self) -> CameraSection:
+        if self.near >= self.far:
+            raise ValueError(f"near ({self.near}) must be below far ({self.far})")
+        return self
+
+
+class BasketSection(StrictModel):
+    """Open box for harvested fruit; ``position`` is the centre of its floor (world frame)."""
+
+    position: Vec3 = (-0.05, -0.38, 0.55)
+    size: Vec3 = Field((0.25, 0.20, 0.12), description="outer x, y, z extents")
+    wall: float = Field(0.005, gt=0.0, le=0.05)
+
+
+class PhysicsSection(StrictModel):
+    """Simulation settings; ``break_window`` is how long the peduncle force must stay above the limit."""
+
+    timestep: float = Field(1.0 / 240.0, gt=1e-5, le=0.05)
+    solver_iterations: int = Field(50, ge=1, le=1000)
+    gravity: float = Field(9.81, ge=0.0, le=20.0)
+    fruit_damping: float = Field(0.6, ge=0.0, le=10.0, description="linear and angular damping of fruit")
+    fruit_friction: float = Field(0.8, ge=0.0, le=5.0)
+    break_window: float = Field(0.02, ge=0.0, le=1.0)
+
+
+class OcclusionSection(StrictModel):
+    """Synthetic leaf-occlusion level alpha of the paper (0.0 … 0.4)."""
+
+    alpha: float = Field(0.0, ge=0.0, le=0.4)
+
+
+class Scenario(StrictModel):
+    """A whole scene definition; every section has defaults."""
+
+    name: str = "scenario"
+    description: str = ""
+    seed: int = Field(0, ge=0)
+    robot: RobotSection = RobotSection()
+    gutter: GutterSection = GutterSection()
+    plants: PlantsSection = PlantsSection()
+    fruit: FruitSection = FruitSection()
+    leaves: LeavesSection = LeavesSection()
+    camera: CameraSection = CameraSection()
+    basket: BasketSection = BasketSection()
+    physics: PhysicsSection = PhysicsSection()
+    occlusion: OcclusionSection = OcclusionSection()
+
+
+def load_scenario(path_or_name: str | Path) -> Scenario:
+    """Load a scenario by path or by shipped name (``greenhouse``, ``dense_cluster``).
+
+    Raises:
+        ConfigError: missing file, bad YAML, unknown key, wrong type, out-of-range value (message
+            names the file, the key and the expectation).
+    """
+    return load_yaml(resolve_data_file(path_or_name, "scenarios"), Scenario)
