@@ -11,7 +11,7 @@ margin: 0.002            # m kept from every modelled obstacle
 clearance: 0.005         # m inflation of fruit obstacles
 obstacles: [static, stem, fruit]
 obstacle_representation: sphere
-standoff: 0.08           # m pre-grasp distance along -approach (fingers 32.5 mm past the TCP + 25 mm fruit radius + margin)
+standoff: 0.07           # m pre-grasp distance along -approach (finger tips 15 mm past the TCP + 25 mm fruit radius + 30 mm)
 lift_back: 0.04          # m detach pull along -approach
 lift_up: 0.02            # m and upwards
 retreat: 0.08            # m further back after the lift

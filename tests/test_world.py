@@ -171,7 +171,7 @@ def test_static_obstacle_specs_match_bodies(settled):
     # every fruit has a peduncle that ends just above its calyx
     for f in settled.fruits:
         ped = specs[f"peduncle_{f.fruit_id}"]
-        end = ped.pose[:3, 3] - 0.5 * ped.size[1] * ped.pose[:3, 2]
+        end = ped.pose[:3, 3] + 0.5 * ped.size[1] * ped.pose[:3, 2]  # local z runs knee -> calyx
         assert np.linalg.norm(end - f.T_world_fruit[:3, 3]) < 0.005
 
 
@@ -193,3 +193,22 @@ def test_gt_surface_points_follow_the_fruit(settled):
     r = np.linalg.norm(pts - c, axis=1)
     assert r.max() <= f.shape.bounding_radius() + 1e-6
     np.testing.assert_allclose(pts.mean(0), c, atol=6e-3)
+
+
+def test_wrist_camera_follows_the_arm():
+    from uncle_exec.geometry import make_pose
+    from uncle_exec.world.scenario import load_scenario
+
+    sc = load_scenario("greenhouse")
+    sc.camera.mount = "wrist"
+    w = World.build(sc)
+    try:
+        T0 = w.camera_spec().T_world_cam
+        np.testing.assert_allclose(T0, w.arm.tcp_pose_world() @ make_pose(sc.camera.wrist_offset), atol=1e-9)
+        q = w.arm.get_q()
+        q[0] += 0.3
+        w.arm.set_q(q)
+        T1 = w.camera_spec().T_world_cam
+        assert np.linalg.norm(T1[:3, 3] - T0[:3, 3]) > 0.05
+    finally:
+        w.close()

@@ -10,8 +10,10 @@
   (jaw width = 2 * joint value, 0 .. 0.070 m; stroke 70 mm). Closing force is limited by the joint
   effort (10 N per finger, the grip force of the parallel jaw).
   Finger pads: 8 mm thick (x), 20 mm wide (y), 65 mm long (z), starting 30 mm in front of the flange.
-  TCP "tcp": jaw centre = centre of the finger pads, 62.5 mm in front of the flange; x closing, z approach
-  (Contact-GraspNet convention).
+  TCP "tcp": jaw centre = the contact centre of the finger pads, 80 mm in front of the flange and 15 mm
+  behind the finger tips; x closing, z approach (Contact-GraspNet convention). A fruit centred on the
+  TCP has 50 mm to the palm behind it, and the finger tips reach only 15 mm past its centre, which keeps
+  them off the gutter wall a hanging fruit is close to.
   Collision shapes are boxes only (a mesh would be loaded as a convex hull and fill the jaw opening).
 -->
 <robot name="harvest_gripper">
@@ -100,7 +102,7 @@
   </link>
 
   <joint name="tcp_joint" type="fixed">
-    <origin rpy="0 0 0" xyz="0 0 0.0625"/>
+    <origin rpy="0 0 0" xyz="0 0 0.080"/>
     <parent link="gripper_palm"/>
     <child link="tcp"/>
   </joint>

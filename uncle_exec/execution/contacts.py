@@ -67,6 +67,9 @@ class ContactMonitor:
         self.finger_left = li.get("finger_left", -2)
         self.finger_right = li.get("finger_right", -2)
         self.link_name = {v: k for k, v in li.items()}
+        # links fixed to the world (the base, link00) rest on the pedestal: not events
+        first_joint = int(min(world.arm.arm_joints))
+        self.fixed_links = {v for v in li.values() if v < first_joint}
         self.static_name = {s.body_id: f"{s.kind}:{s.name}" for s in world.static_bodies}
         self.events: list[ContactEvent] = []
         self._open: dict[tuple, ContactEvent] = {}
@@ -89,7 +92,7 @@ class ContactMonitor:
         grip = GripContact()
         for c in p.getContactPoints(bodyA=self.robot_body, physicsClientId=self.client):
             body_b, link_a, force = int(c[2]), int(c[3]), float(c[9])
-            if body_b == self.robot_body:
+            if body_b == self.robot_body or link_a in self.fixed_links:
                 continue
             fid = self.world.body_to_fruit.get(body_b)
             if fid is not None and fid == self.target:

@@ -28,7 +28,7 @@ from .types import ArmBackend, ArmState, ContactEvent, ExecutionReport, GripperR
 log = logging.getLogger(__name__)
 
 POSITION_GAIN = 0.3  # PyBullet motor positionGain (dimensionless, per step)
-VELOCITY_GAIN = 0.5  # PyBullet motor velocityGain
+VELOCITY_GAIN = 1.0  # PyBullet motor velocityGain
 
 
 class PyBulletBackend(ArmBackend):
@@ -139,6 +139,10 @@ class PyBulletBackend(ArmBackend):
         ok, reason, n = True, "done", 0
         multi = len(trajectory.phases) > 1  # a concatenated trajectory names its own phases
         try:
+            # PyBullet's motor solves the PD target at the start of a step and then integrates, so
+            # sample k (time t_k) drives the step t_k → t_k+1 and the state after it is compared
+            # with sample k+1
+            last = len(trajectory) - 1
             for k in range(len(trajectory)):
                 self._phase = (trajectory.phase_at(k) or phase) if (multi or not phase) else phase
                 now = self.world.sim_time
@@ -147,7 +151,8 @@ class PyBulletBackend(ArmBackend):
                 self._drive(cmd.q, cmd.qd)
                 self._step()
                 n += 1
-                max_err = np.maximum(max_err, np.abs(self.arm.get_q() - cmd.q))
+                ref = trajectory.q[min(k + 1, last)] if cmd.fresh and self.safety.stats.clamped == 0 else cmd.q
+                max_err = np.maximum(max_err, np.abs(self.arm.get_q() - ref))
                 if cmd.mode in (Mode.DAMPED, Mode.ESTOP):
                     ok, reason = False, self.safety.reason
                     break

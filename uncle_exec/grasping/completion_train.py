@@ -206,7 +206,7 @@ def train(cfg: TrainConfig, out_dir: Path, resume: bool = False, cache: Path | N
         "final_loss": loss_ema,
         "val_cd_mm": val_cd,
         "history": history,
-        "torch": torch.__version__,
+        "torch": str(torch.__version__),
     }
     torch.save(
         {"model": {k: v.detach().float().clone() for k, v in net.state_dict().items()}, "net_config": net.cfg.to_dict(),

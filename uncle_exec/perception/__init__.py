@@ -1,1 +1,27 @@
-"""perception stage."""
+"""Perception stage: RGB-D frame → per-fruit partial point clouds, detectors, synthetic leaf occlusion.
+
+Public API (see docs/interfaces.md): :func:`render_frame`, :class:`RGBDFrame`, :class:`Detection`,
+:class:`FruitObservation`, :func:`apply_leaf_occlusion`, :class:`LeafModel`, :class:`OcclusionResult`,
+:func:`perceive`.
+"""
+
+from .camera import RGBDFrame, render_frame
+from .detectors import ColorDetector, Detection, SimulatorDetector
+from .occlusion import LeafModel, OcclusionResult, apply_leaf_occlusion
+from .pipeline import FruitObservation, observe_instances, perceive
+from .preprocess import PreprocessParams
+
+__all__ = [
+    "ColorDetector",
+    "Detection",
+    "FruitObservation",
+    "LeafModel",
+    "OcclusionResult",
+    "PreprocessParams",
+    "RGBDFrame",
+    "SimulatorDetector",
+    "apply_leaf_occlusion",
+    "observe_instances",
+    "perceive",
+    "render_frame",
+]

@@ -18,7 +18,7 @@ of a checked state's point: the whole edge keeps at least ``margin`` from every 
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -314,10 +314,29 @@ class CollisionWorld:
 
     def check_path(self, path: np.ndarray, ctx: CheckContext | None = None, stats: CheckStats | None = None) -> bool:
         """True when every edge of the polyline ``path`` (n, 6) is free (its end states included)."""
-        path = np.atleast_2d(path)
-        if not self.is_free(path[0], ctx, stats):
-            return False
-        return all(self.check_edge(a, b, ctx, stats) for a, b in zip(path[:-1], path[1:]))
+        Q = self.densify(path, ctx)
+        if stats is not None:
+            stats.edges += max(1, len(np.atleast_2d(path)) - 1)
+        order = _coarse_to_fine(len(Q) - 1, True)
+        idx = np.rint(order * (len(Q) - 1)).astype(int)
+        start, batch = 0, 32
+        while start < len(idx):
+            if self.check_states(Q[idx[start : start + batch]], ctx, stats, first_only=True).any():
+                return False
+            start += batch
+            batch *= 4
+        return True
+
+    def densify(self, path: np.ndarray, ctx: CheckContext | None = None) -> np.ndarray:
+        """(m, 6) states along the polyline ``path`` (n, 6), spaced by the displacement bound (ends included)."""
+        path = np.atleast_2d(np.asarray(path, dtype=float))
+        r = ctx.attached_radius if ctx else None
+        parts = [path[:1]]
+        for a, b in zip(path[:-1], path[1:]):
+            n = self.edge_steps(a, b, r)
+            t = np.arange(1, n + 1)[:, None] / n
+            parts.append(a + (b - a) * t)
+        return np.concatenate(parts, axis=0)
 
 
 def _coarse_to_fine(n: int, ends: bool) -> np.ndarray:
@@ -332,11 +351,3 @@ def _coarse_to_fine(n: int, ends: bool) -> np.ndarray:
     order = np.argsort(rev, kind="stable")
     return k[order] / float(n)
 
-
-@dataclass
-class PathCheck:
-    """Result of re-checking a path: ok, first offending state index and obstacle names."""
-
-    ok: bool
-    index: int | None = None
-    obstacles: list[str] = field(default_factory=list)

@@ -117,6 +117,16 @@ class _Query:
     rng: np.random.Generator
 
 
+TARGET_STEM_PREFIXES = ("peduncle_",)
+"""Stems named ``<prefix><fruit_id>`` belong to that fruit: the fingers may touch them in the approach and
+the pull of the lift breaks them, so they stop being obstacles once the fruit is grasped."""
+
+
+def _is_target_stem(spec: ObstacleSpec, fruit_id: int | None) -> bool:
+    return fruit_id is not None and spec.kind == "stem" and any(
+        spec.name == f"{p}{fruit_id}" for p in TARGET_STEM_PREFIXES)
+
+
 def grasp_poses(T_world_grasp: np.ndarray, profile: PlannerProfile) -> dict[str, np.ndarray]:
     """World TCP poses (4, 4) ``pregrasp``, ``grasp``, ``lift``, ``retreat`` for a grasp pose."""
     T = np.asarray(T_world_grasp, dtype=float)
@@ -218,10 +228,10 @@ def plan_pick(scene: PlanningScene, target_fruit_id: int, grasp, profile: Planne
     attached_r = (float(np.linalg.norm(target.spec.pose[:3, 3] - T_grasp[:3, 3])) + bounding_radius(target.spec)
                   if target is not None else width / 2.0)
     attached_r = min(attached_r, 0.05)
+    held = tuple(n for n in [target_name] + [o.spec.name for o in world.obstacles if _is_target_stem(o.spec, target_fruit_id)] if n)
     ctx_transit = CheckContext(label="transit")
-    ctx_approach = CheckContext(ignore=(target_name,) if target_name else (), label="approach")
-    ctx_held = CheckContext(ignore_all_links=(target_name,) if target_name else (), attached_radius=attached_r,
-                            label="lift")
+    ctx_approach = CheckContext(ignore=held, label="approach")
+    ctx_held = CheckContext(ignore_all_links=held, attached_radius=attached_r, label="lift")
 
     T_bw = invert_pose(np.asarray(scene.T_world_base, dtype=float))
     poses = {k: T_bw @ v for k, v in grasp_poses(T_grasp, profile).items()}
@@ -239,7 +249,8 @@ def plan_pick(scene: PlanningScene, target_fruit_id: int, grasp, profile: Planne
                    is_free=lambda q: world.is_free(q, ctx_transit, stats), extra_seeds=(robot.q_ready,))
     timings["ik"] = time.perf_counter() - t0
     if not res.ok:
-        return fail("pregrasp", res.reason or "unreachable", res.detail)
+        reason = "goal_in_collision" if res.reason == "in_collision" else (res.reason or "unreachable")
+        return fail("pregrasp", reason, res.detail)
     q_pre = res.q
 
     # 2. straight approach, lift and retreat lines (IK chains) — each checked densely

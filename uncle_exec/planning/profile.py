@@ -62,7 +62,7 @@ class PlannerProfile(StrictModel):
     clearance: float = Field(0.005, ge=0.0, le=0.1)
     obstacles: list[ObstacleClass] = Field(default_factory=lambda: ["static", "stem", "fruit"])
     obstacle_representation: Literal["sphere", "ellipsoid", "hull"] = "sphere"
-    standoff: float = Field(0.08, gt=0.0, le=0.5)
+    standoff: float = Field(0.07, gt=0.0, le=0.5)
     lift_back: float = Field(0.04, ge=0.0, le=0.3)
     lift_up: float = Field(0.02, ge=0.0, le=0.3)
     retreat: float = Field(0.08, ge=0.0, le=0.5)
