@@ -1,6 +1,7 @@
-# A dense truss: eight strawberries in two clusters whose neighbours touch or hang up to 1 cm apart.
+# A dense truss: eight strawberries in two clusters whose neighbours nearly touch (2 mm, about the
+# contact margin of the simulator) or hang up to 1 cm apart.
 name: dense_cluster
-description: eight strawberries in two tight clusters (0-10 mm gaps), base-mounted camera
+description: eight strawberries in two tight clusters (2-10 mm gaps), base-mounted camera
 seed: 0
 robot:
   base_position: [0.0, 0.0, 0.75]
@@ -10,7 +11,7 @@ plants:
 fruit:
   count: 8
   clusters: 2
-  gap: [0.0005, 0.010]
+  gap: [0.002, 0.010]
   y_span: 0.16
   drop: [0.035, 0.09]
   x_offset: [0.003, 0.03]

@@ -10,6 +10,7 @@ turns them into :class:`~uncle_exec.execution.types.ContactEvent` s:
   gripper holds it closed → ``dropped``.
 
 A contact episode (same kind, body, robot link and phase) is reported once, with its peak force.
+Jaw forces for the damage check are averaged over ``FORCE_WINDOW`` (20 ms).
 
 Damage threshold (default 12 N per jaw): above the 10 N nominal jaw force of the harvesting gripper,
 so a normal grip is not flagged, and about twice the 5–6 N per jaw that friction (μ = 0.8) needs to
@@ -30,6 +31,7 @@ log = logging.getLogger(__name__)
 
 DAMAGE_FORCE = 12.0  # N per jaw (see the module docstring)
 DROP_TIME = 0.1  # s without jaw contact while holding ⇒ dropped
+FORCE_WINDOW = 0.02  # s, averaging window of the jaw forces for the damage check
 
 
 @dataclass
@@ -78,6 +80,8 @@ class ContactMonitor:
         self._no_grip_time = 0.0
         self._attached = target_fruit_id is not None and world.fruit_attached(target_fruit_id)
         self._peak_grip = 0.0
+        self._hist: list[tuple[float, float]] = []
+        self.grip_filtered = GripContact()
 
     @property
     def target_body(self) -> int | None:
@@ -124,7 +128,13 @@ class ContactMonitor:
 
     def _target_events(self, t: float, phase: str, dt: float, grip: GripContact) -> list[ContactEvent]:
         new: list[ContactEvent] = []
-        peak = max(grip.left, grip.right)
+        # damage is judged on the jaw force averaged over FORCE_WINDOW: bruising follows sustained
+        # pressure, and single-step contact-solver impulses (a jaw arriving) are not forces on the fruit
+        n = max(1, int(round(FORCE_WINDOW / dt)))
+        self._hist.append((grip.left, grip.right))
+        del self._hist[:-n]
+        self.grip_filtered = GripContact(*np.mean(np.array(self._hist), axis=0))
+        peak = max(self.grip_filtered.left, self.grip_filtered.right)
         key = ("damage", phase)
         if peak > self.damage_force:
             if key not in self._open:

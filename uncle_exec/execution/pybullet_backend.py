@@ -207,7 +207,8 @@ class PyBulletBackend(ArmBackend):
             if abs(cur - w) < 2e-4:
                 reason = "reached"
                 break
-            if closing and max(g.left, g.right) >= f * 0.999:
+            gf = self.monitor.grip_filtered
+            if closing and max(gf.left, gf.right) >= f * 0.999:
                 reason = "force_limit"
                 break
             still = still + 1 if abs(cur - last_w) < 1e-6 else 0
@@ -221,7 +222,8 @@ class PyBulletBackend(ArmBackend):
             self.monitor.holding = True
             # hold the jaws where they stopped with the requested force (a squeeze, not a crush)
             self._finger_target = 0.0
-        return GripperResult(self.arm.finger_width(), contact, float(g.left + g.right), reason)
+        gf = self.monitor.grip_filtered
+        return GripperResult(self.arm.finger_width(), contact, float(gf.left + gf.right), reason)
 
     # ------------------------------------------------------------------ stop
     def stop(self, seconds: float = 0.1) -> None:

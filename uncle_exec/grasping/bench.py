@@ -1,0 +1,116 @@
+"""``uncle-exec bench decide``: latency of one full UNCLE-Grasp decision (K completions, M candidates, all filters,
+K hulls), its stage shares, and the ε bracket's width, against the paper's per-strawberry times."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import time
+
+import numpy as np
+
+from ..console import emit, progress
+
+log = logging.getLogger(__name__)
+
+PAPER_OPTIMISED_S = 57.53
+PAPER_ORIGINAL_S = 230.0
+STAGES = ("completion", "normals", "generation", "filters", "epsilon", "selection")
+
+
+def run_bench(repeats: int = 10, k: int = 20, m: int = 200, completion: str = "oracle", seed: int = 0,
+              show_progress: bool = True) -> dict:
+    """Time ``repeats`` UNCLE-Grasp decisions on procedurally sampled fruit (one new fruit per repeat).
+
+    ``completion``: "oracle" (noisy copies of the true surface, 1.5 mm; times the decision layer alone) or
+    "model" (the shipped completion network; its forward pass is then part of the time).
+    """
+    from ..world.fruit import sample_shape
+    from .decision import decide
+    from .oracle import ShapeCompletion, synthetic_observation
+    from .params import DecisionParams
+
+    params = DecisionParams(k=k, m=m)
+    rng = np.random.default_rng(seed)
+    frontal = np.array([1.0, 0.0, 0.0])
+    net = None
+    if completion == "model":
+        from .completion import CompletionModel
+
+        net = CompletionModel.load()
+    totals, shares, gaps, attempts, retained = [], {s: [] for s in STAGES}, [], 0, []
+    # one warm-up decision (imports, caches) outside the timing
+    cases = []
+    for _ in range(repeats + 1):
+        shape = sample_shape(rng)
+        surface = shape.surface_points(2048, rng) + np.array([0.45, 0.0, 0.3])
+        cases.append((surface, synthetic_observation(surface, frontal)))
+    for i, (surface, obs) in enumerate(progress(cases, "bench decide", enabled=show_progress)):
+        model = net if net is not None else ShapeCompletion(surface, sigma=0.0015)
+        t0 = time.perf_counter()
+        d = decide(obs, "uncle-grasp", model, np.random.default_rng(seed + i), 0.0, params)
+        wall = time.perf_counter() - t0
+        if i == 0:
+            continue
+        totals.append(wall)
+        for s in STAGES:
+            shares[s].append(d.timings.get(s, 0.0) / max(wall, 1e-12))
+        up = np.asarray(d.eps_upper)
+        lo = np.asarray(d.eps_k)
+        ok = up > 0
+        if ok.any():
+            gaps.extend(((up[ok] - lo[ok]) / up[ok]).tolist())
+        attempts += int(d.attempt)
+        retained.append(d.n_retained / max(d.n_candidates, 1))
+    med = float(np.median(totals))
+    return {
+        "repeats": repeats,
+        "K": k,
+        "M": m,
+        "completion": completion,
+        "median_s": med,
+        "p90_s": float(np.percentile(totals, 90)),
+        "stage_share": {s: float(np.median(v)) for s, v in shares.items()},
+        "eps_bracket_gap_median": float(np.median(gaps)) if gaps else float("nan"),
+        "eps_bracket_gap_p90": float(np.percentile(gaps, 90)) if gaps else float("nan"),
+        "retained_fraction": float(np.mean(retained)),
+        "attempt_rate": attempts / repeats,
+        "paper_optimised_s": PAPER_OPTIMISED_S,
+        "paper_original_s": PAPER_ORIGINAL_S,
+        "speedup_vs_optimised": PAPER_OPTIMISED_S / med,
+        "speedup_vs_original": PAPER_ORIGINAL_S / med,
+    }
+
+
+def register_bench(bench_sub: argparse._SubParsersAction) -> None:
+    b = bench_sub.add_parser("decide", help="latency of one full UNCLE-Grasp decision (K = 20, M = 200)")
+    b.add_argument("--repeats", type=int, default=10)
+    b.add_argument("--k", type=int, default=20)
+    b.add_argument("--m", type=int, default=200)
+    b.add_argument("--completion", choices=("oracle", "model"), default="oracle")
+    b.add_argument("--seed", type=int, default=0)
+    b.add_argument("--json", action="store_true")
+    b.set_defaults(func=_cmd)
+    try:
+        from . import bench_completion
+    except ImportError:
+        log.debug("completion benchmark not available")
+    else:
+        bench_completion.register_bench_completion(bench_sub)
+
+
+def _cmd(args: argparse.Namespace) -> int:
+    r = run_bench(args.repeats, args.k, args.m, args.completion, args.seed, show_progress=not args.json)
+    rows = [
+        ("median latency (s)", r["median_s"]),
+        ("p90 latency (s)", r["p90_s"]),
+        *[(f"share: {s}", f"{100 * v:.1f} %") for s, v in r["stage_share"].items()],
+        ("ε bracket gap (upper−lower)/upper, median / p90", f"{r['eps_bracket_gap_median']:.3f} / {r['eps_bracket_gap_p90']:.3f}"),
+        ("retained fraction of candidates", r["retained_fraction"]),
+        ("attempt rate", r["attempt_rate"]),
+        ("paper, optimised (s)", PAPER_OPTIMISED_S),
+        ("paper, original (s)", PAPER_ORIGINAL_S),
+        ("speed-up vs optimised / original", f"{r['speedup_vs_optimised']:.0f}x / {r['speedup_vs_original']:.0f}x"),
+    ]
+    emit(r, args.json, f"UNCLE-Grasp decision (K={r['K']}, M={r['M']}, {r['completion']} completion)", ("quantity", "value"), rows)
+    return 0
