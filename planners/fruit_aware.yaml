@@ -16,6 +16,7 @@ lift_back: 0.04          # m detach pull along -approach
 lift_up: 0.02            # m and upwards
 retreat: 0.08            # m further back after the lift
 cartesian_step: 0.005    # m between IK waypoints on straight Cartesian moves
+pregrasp_opening: 0.015  # m: jaw opened to grasp width + this for the approach
 seed: 0
 ik:
   restarts: 8

@@ -162,3 +162,20 @@ def test_options_soft_finger_and_per_grasp_max(fruit):
     soft = hard.model_copy(update={"contact_model": "soft"})
     d = decide(obs, "uncle-grasp", model, np.random.default_rng(0), 0.0, soft)
     assert np.all(d.eps_k > 0) and d.attempt
+
+
+def test_uncle_grasp_with_the_shipped_completion_model(fruit):
+    """End to end with the real completion network once its weights ship (skipped before)."""
+    from uncle_exec.grasping import completion
+
+    try:
+        model = completion.CompletionModel.load()
+    except UserError as exc:
+        pytest.skip(f"completion weights not available: {exc}")
+    _, obs = fruit
+    d = decide(obs, "uncle-grasp", model, np.random.default_rng(0), 0.1, DecisionParams(k=8, m=100))
+    assert np.isfinite(d.U_global) and d.U_global > 0
+    if "U_global" not in d.reason:
+        assert d.eps_k.shape == (8,) and d.attempt == (d.lcb > 0)
+    det = decide(obs, "sampler-geom-completed", model, np.random.default_rng(0), 0.1, DecisionParams(m=100))
+    assert det.n_candidates > 0

@@ -21,7 +21,6 @@ from typing import Any
 
 import numpy as np
 
-from .geometry import ObstacleSpec
 
 log = logging.getLogger(__name__)
 
@@ -140,15 +139,282 @@ def order_nearest_first(tcp_position: np.ndarray, centroids: dict[int, np.ndarra
     return sorted(centroids, key=lambda fid: (float(np.linalg.norm(centroids[fid] - tcp_position)), fid))
 
 
-def obstacle_specs_for(target_id: int, observations: dict[int, Any], neighbour_clouds: dict[int, np.ndarray],
-                       static_specs: list[ObstacleSpec], profile) -> list[ObstacleSpec]:
-    """The obstacle model the planner sees for one target: static scene + (profile permitting) neighbour fruit."""
-    from .planning import fruit_obstacles_from_cloud
+NEIGHBOUR_SOURCES = ("completed", "partial", "truth")
 
-    specs = [s for s in static_specs if profile.models_kind(s.kind)]
-    if profile.models_kind("fruit"):
-        for fid, cloud in neighbour_clouds.items():
-            if fid == target_id or cloud is None or len(cloud) < 4:
+
+@dataclass
+class Harvester:
+    """Runs one harvest on a built world with one backend.
+
+    Args:
+        world: a built :class:`~uncle_exec.world.scene.World` (the simulated scene; its camera is the robot camera).
+        settings: method, profile, occlusion, passes.
+        rng: all randomness of the run (perception noise, leaf sides, dropout, grasp sampling).
+        completion_model: shared :class:`~uncle_exec.grasping.completion.CompletionModel` (loaded once if None).
+        neighbour_clouds: what the planner's fruit obstacles are built from: ``completed`` (the
+            deterministic completion of each neighbour's partial cloud), ``partial`` (the partial cloud
+            itself) or ``truth`` (ground-truth surface; an upper bound for the study, not for deployment).
+    """
+
+    world: Any
+    settings: HarvestSettings
+    rng: np.random.Generator
+    completion_model: Any = None
+    neighbour_clouds: str = "completed"
+    on_record: ProgressFn | None = None
+    records: list[FruitRecord] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        from .execution.pybullet_backend import PyBulletBackend
+        from .planning.profile import load_profile
+
+        if self.neighbour_clouds not in NEIGHBOUR_SOURCES:
+            raise ValueError(f"neighbour_clouds must be one of {NEIGHBOUR_SOURCES}, got {self.neighbour_clouds!r}")
+        self.profile = load_profile(self.settings.profile)
+        self.backend = PyBulletBackend(self.world)
+
+    @property
+    def model(self):
+        """The completion model, loaded on first use (partial-cloud runs never load it)."""
+        if self.completion_model is None:
+            from .grasping.completion import CompletionModel
+
+            self.completion_model = CompletionModel.load()
+        return self.completion_model
+
+    # ------------------------------------------------------------------ perception
+    def _perceive(self) -> dict[int, Any]:
+        from .perception import perceive
+
+        obs = perceive(self.world, self.rng, alpha=self.settings.alpha, detector=self.settings.detector)
+        return {o.instance_id: o for o in obs}
+
+    def _neighbour_cloud(self, fid: int, obs) -> np.ndarray | None:
+        """(N,3) world cloud the planner models fruit ``fid`` with, or None when it is not modelled."""
+        if self.neighbour_clouds == "truth":
+            return self.world.gt_surface_points(fid, 400, np.random.default_rng(fid))
+        if obs is None or not obs.observed or len(obs.points_world) < 10:
+            return None  # an unseen neighbour stays unmodelled: the planner cannot know it
+        if self.neighbour_clouds == "partial":
+            return obs.points_world
+        comp = self.model.complete(obs.points_world, k=1, rng=np.random.default_rng(fid), dropout=False)
+        return comp.mean
+
+    def _obstacles(self, target: int, observations: dict[int, Any]) -> list:
+        from .planning import fruit_obstacles_from_cloud
+
+        specs = list(self.world.static_obstacle_specs())
+        for f in self.world.fruits:
+            fid = f.fruit_id
+            if fid == target or not self.world.fruit_attached(fid):
                 continue
-            specs.append(fruit_obstacles_from_cloud(cloud, fid, profile.obstacle_representation, profile.clearance))
-    return specs
+            cloud = self._neighbour_cloud(fid, observations.get(fid))
+            if cloud is not None:
+                specs.append(fruit_obstacles_from_cloud(cloud, fid, self.profile.obstacle_representation,
+                                                        self.profile.clearance))
+        return specs
+
+    # ------------------------------------------------------------------ one fruit
+    def _record(self, rec: FruitRecord) -> FruitRecord:
+        self.records.append(rec)
+        log.info("fruit %d pass %d: %s (%s) decision=%s plan=%s hits=%s", rec.fruit_id, rec.pass_index,
+                 rec.outcome, rec.reason, rec.decision, {k: rec.plan.get(k) for k in ("status", "reason", "seconds")},
+                 rec.obstacle_hits)
+        if self.on_record:
+            self.on_record(rec)
+        return rec
+
+    def attempt(self, fid: int, pass_index: int, order: int) -> FruitRecord:
+        """Perceive, decide, plan and execute one target; always returns a record (never raises for a
+        per-fruit failure)."""
+        from .grasping.decision import decide
+
+        world = self.world
+        t_sim0 = float(world.sim_time)
+        timings: dict[str, float] = {}
+        rec = FruitRecord(fruit_id=fid, pass_index=pass_index, order=order, outcome="failed", reason="")
+        if world.fruit_in_basket(fid):
+            rec.outcome, rec.reason = "success", "already in the basket"
+            return rec
+        if not world.fruit_attached(fid):
+            rec.reason = "fruit was no longer on the plant before its turn (knocked off or dropped earlier)"
+            return self._record(rec)
+
+        t0 = time.perf_counter()
+        observations = self._perceive()
+        timings["perception"] = time.perf_counter() - t0
+        obs = observations.get(fid)
+        if obs is None or not obs.observed:
+            rec.outcome = "not_observed"
+            rec.reason = obs.reason if obs is not None else "not detected"
+            rec.timings = timings
+            return self._record(rec)
+
+        t0 = time.perf_counter()
+        d = decide(obs, self.settings.method, _LazyModel(self), self.rng, alpha=self.settings.alpha)
+        timings["decision"] = time.perf_counter() - t0
+        for stage, sec in d.timings.items():
+            timings[f"decision.{stage}"] = float(sec)
+        rec.decision = {
+            "attempt": bool(d.attempt), "reason": d.reason, "U_global": _f(d.U_global), "eps_k": [float(e) for e in d.eps_k],
+            "eps_mean": _f(d.eps_mean), "eps_std": _f(d.eps_std), "z_alpha": _f(d.z_alpha), "lcb": _f(d.lcb),
+            "n_candidates": int(d.n_candidates), "n_retained": int(d.n_retained),
+            "visible_fraction": _f(obs.visible_fraction), "n_points": int(len(obs.points_world)),
+        }
+        if not d.attempt or d.grasp is None:
+            rec.outcome, rec.reason, rec.timings = "abstain", d.reason, timings
+            return self._record(rec)
+        rec.attempted = True
+        rec.decision["grasp_position"] = [float(v) for v in d.grasp.pose[:3, 3]]
+        rec.decision["grasp_width"] = float(d.grasp.width)
+
+        self._execute_pick(fid, d.grasp, observations, rec, timings)
+        rec.robot_time_s = float(world.sim_time) - t_sim0
+        rec.timings = timings
+        return self._record(rec)
+
+    def _execute_pick(self, fid: int, grasp, observations: dict[int, Any], rec: FruitRecord,
+                      timings: dict[str, float]) -> None:
+        from .planning import PlanFailure, PlanningScene, plan_pick, plan_place
+        from .planning.trajectory import TrajectoryError, parameterize_segments
+
+        world, backend, robot = self.world, self.backend, self.world.robot
+        t0 = time.perf_counter()
+        scene = PlanningScene(robot, world.T_world_base, self._obstacles(fid, observations), world.arm.get_q())
+        plan = plan_pick(scene, fid, grasp, self.profile)
+        timings["planning"] = time.perf_counter() - t0
+        if isinstance(plan, PlanFailure):
+            rec.outcome, rec.reason = "plan_failed", str(plan)
+            rec.plan = {"status": "failed", "stage": plan.stage, "reason": plan.reason, "detail": plan.detail,
+                        "seconds": timings["planning"], "checks": plan.checks}
+            return
+        rec.plan = {"status": "ok", "method": plan.method, "seconds": timings["planning"], "checks": plan.checks,
+                    "timings": {k: float(v) for k, v in plan.timings.items()}}
+        dt = float(world.scenario.physics.timestep)
+        try:
+            t0 = time.perf_counter()
+            trajs = dict(parameterize_segments(plan.segments, robot.limits, dt))
+            timings["trajectory"] = time.perf_counter() - t0
+        except TrajectoryError as exc:
+            rec.reason = f"trajectory: {exc}"
+            return
+        backend.target_fruit_id = fid
+        events: list = []
+        t_exec = time.perf_counter()
+        open_width = min(robot.gripper_max_width, float(grasp.width) + 0.02)
+        backend.gripper(open_width)
+        ok = True
+        for name in ("transit", "approach"):
+            report = backend.execute(trajs[name], phase=name)
+            events += report.events
+            ok = ok and report.ok
+        grip = backend.gripper(0.0)
+        rec.execution["grip"] = {"width": float(grip.width), "force": float(grip.force), "reason": grip.reason}
+        for name in ("lift", "retreat"):
+            report = backend.execute(trajs[name], phase=name)
+            events += report.events
+            ok = ok and report.ok
+        rec.detached = not world.fruit_attached(fid)
+        place = plan_place(PlanningScene(robot, world.T_world_base, list(world.static_obstacle_specs()), world.arm.get_q()),
+                           world.arm.get_q(), world.basket_drop_pose(), self.profile, attached_radius=plan.attached_radius)
+        if isinstance(place, PlanFailure):
+            rec.execution["place"] = str(place)
+        else:
+            (_, traj_place), = parameterize_segments([place], robot.limits, dt)
+            report = backend.execute(traj_place, phase="place")
+            events += report.events
+        backend.gripper(robot.gripper_max_width)
+        world.settle(0.5)
+        timings["execution"] = time.perf_counter() - t_exec
+        backend.target_fruit_id = None
+
+        rec.obstacle_hits = sorted({int(e.fruit_id) for e in events if e.kind == "obstacle_hit" and e.fruit_id is not None})
+        rec.damage = any(e.kind == "damage" for e in events)
+        dropped = any(e.kind == "dropped" for e in events)
+        rec.in_basket = bool(world.fruit_in_basket(fid))
+        rec.execution.update({
+            "ok": bool(ok), "scene_contacts": sorted({e.body for e in events if e.kind == "scene_contact"}),
+            "dropped": dropped, "n_events": len(events),
+        })
+        if rec.in_basket and not rec.damage and not dropped:
+            rec.outcome, rec.reason = "success", "fruit in the basket"
+        else:
+            rec.outcome = "failed"
+            rec.reason = ("damage: grip force above threshold" if rec.damage else
+                          "not detached (peduncle held)" if not rec.detached else
+                          "dropped during transfer" if dropped else
+                          f"place: {rec.execution['place']}" if "place" in rec.execution else "fruit missed the basket")
+
+    # ------------------------------------------------------------------ the loop
+    def run(self) -> HarvestResult:
+        """Harvest every fruit: nearest-first from the TCP, abstentions revisited on later passes."""
+        t_wall = time.perf_counter()
+        t0 = time.perf_counter()
+        first = self._perceive()
+        tcp = self.world.arm.tcp_pose_world()[:3, 3]
+        centroids = {fid: o.centroid_world for fid, o in first.items() if o.observed and fid < 1000}
+        order = order_nearest_first(tcp, centroids)
+        unseen = [f.fruit_id for f in self.world.fruits if f.fruit_id not in centroids]
+        log.info("initial perception %.2f s: order %s, unseen %s", time.perf_counter() - t0, order, unseen)
+        pending = order + unseen
+        for pass_index in range(max(1, self.settings.max_passes)):
+            deferred = []
+            for k, fid in enumerate(pending):
+                rec = self.attempt(fid, pass_index, k)
+                if rec.outcome in ("abstain", "not_observed"):
+                    deferred.append(fid)
+            pending = deferred
+            if not pending:
+                break
+        summary = _summarise(self.records, len(self.world.fruits), time.perf_counter() - t_wall)
+        return HarvestResult(self.records, summary, {
+            "seed": int(self.world.seed), "method": self.settings.method, "profile": self.settings.profile,
+            "alpha": self.settings.alpha, "neighbour_clouds": self.neighbour_clouds,
+            "max_passes": self.settings.max_passes, "detector": self.settings.detector,
+        })
+
+
+class _LazyModel:
+    """Hands ``decide`` a completion model that is only loaded when a strategy completes a cloud."""
+
+    def __init__(self, harvester: Harvester):
+        self._h = harvester
+
+    def complete(self, *args, **kwargs):
+        return self._h.model.complete(*args, **kwargs)
+
+
+def _f(v) -> float | None:
+    try:
+        x = float(v)
+    except (TypeError, ValueError):
+        return None
+    return x if np.isfinite(x) else None
+
+
+def run_harvest(scenario, settings: HarvestSettings | None = None, seed: int | None = None,
+                neighbour_clouds: str = "completed", completion_model=None,
+                on_record: ProgressFn | None = None, world_hook: Callable[[Any], None] | None = None) -> HarvestResult:
+    """Build the scenario's world, harvest it and close it.
+
+    Args:
+        scenario: a :class:`~uncle_exec.world.scenario.Scenario`, a path or a shipped name.
+        seed: overrides the scenario's seed (layout and run randomness).
+        world_hook: called with the built world before and after the harvest (pictures).
+    """
+    from .world import World
+
+    settings = settings or HarvestSettings()
+    world = World.build(scenario, seed=seed)
+    try:
+        world.settle(1.0)
+        if world_hook:
+            world_hook(world)
+        rng = np.random.default_rng([int(world.seed), 7919])
+        h = Harvester(world, settings, rng, completion_model, neighbour_clouds, on_record)
+        result = h.run()
+        if world_hook:
+            world_hook(world)
+        return result
+    finally:
+        world.close()

@@ -9,13 +9,15 @@ turns them into :class:`~uncle_exec.execution.types.ContactEvent` s:
 * the target's peduncle constraint gone → ``detached``; the target leaving both jaws while the
   gripper holds it closed → ``dropped``.
 
-A contact episode (same kind, body, robot link and phase) is reported once, with its peak force.
+A contact episode (same kind, body, robot link and phase; gaps under 50 ms bridged) is reported
+once, with its peak force.
 Jaw forces for the damage check are averaged over ``FORCE_WINDOW`` (20 ms).
 
-Damage threshold (default 12 N per jaw): above the 10 N nominal jaw force of the harvesting gripper,
-so a normal grip is not flagged, and about twice the 5–6 N per jaw that friction (μ = 0.8) needs to
-pull a fruit off a 6–9 N peduncle; a larger force on one jaw means the fruit is being pinched
-against something or dragged, which bruises ripe fruit. It is a parameter, not a measured value.
+Damage threshold (default 15 N per jaw, averaged over 20 ms): 1.5 × the harvesting gripper's
+10 N nominal jaw force. The gripper alone cannot squeeze harder than its motors, so a sustained jaw
+force above it means the fruit is being wedged, pinched against something or dragged while held —
+the situations that bruise ripe fruit. It is a stated parameter of the model, not a measured
+bruising limit; pass ``damage_force`` to change it.
 """
 
 from __future__ import annotations
@@ -29,8 +31,9 @@ from .types import ContactEvent
 
 log = logging.getLogger(__name__)
 
-DAMAGE_FORCE = 12.0  # N per jaw (see the module docstring)
+DAMAGE_FORCE = 15.0  # N per jaw (see the module docstring)
 DROP_TIME = 0.1  # s without jaw contact while holding ⇒ dropped
+EPISODE_GAP = 0.05  # s: contact lost for less than this is the same episode (solver flicker)
 FORCE_WINDOW = 0.02  # s, averaging window of the jaw forces for the damage check
 
 
@@ -75,6 +78,7 @@ class ContactMonitor:
         self.static_name = {s.body_id: f"{s.kind}:{s.name}" for s in world.static_bodies}
         self.events: list[ContactEvent] = []
         self._open: dict[tuple, ContactEvent] = {}
+        self._last_seen: dict[tuple, float] = {}
         self.grip = GripContact()
         self.holding = False
         self._no_grip_time = 0.0
@@ -119,8 +123,11 @@ class ContactMonitor:
                 self._open[key] = ev
                 self.events.append(ev)
                 new.append(ev)
-        for key in [k for k in self._open if k not in seen]:
-            del self._open[key]  # the episode ended; a new touch is a new event
+        for key in seen:
+            self._last_seen[key] = t
+        for key in [k for k in self._open if k not in seen and k[0] in ("obstacle_hit", "scene_contact")]:
+            if t - self._last_seen.get(key, t) > EPISODE_GAP:
+                del self._open[key]  # the episode ended; a new touch is a new event
         self.grip = grip
         if self.target is not None:
             new.extend(self._target_events(t, phase, dt, grip))

@@ -77,7 +77,9 @@ def _cmd_decide(args: argparse.Namespace) -> int:
         raise UserError(f"the world and perception stages are needed for `grasp decide`: {exc}") from None
     from .decision import decide
     from .plot import plot_decision
+    from .strategies import resolve_strategy
 
+    resolve_strategy(args.method)  # fail before building the world
     rng = np.random.default_rng(args.seed)
     world = World.build(args.scenario, seed=args.seed)
     try:

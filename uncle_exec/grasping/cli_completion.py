@@ -33,7 +33,7 @@ def register_completion(subparsers: argparse._SubParsersAction) -> None:
     ev.add_argument("-n", "--n", type=int, default=100, help="held-out fruit per occlusion level")
     ev.add_argument("-k", "--k", type=int, default=20, help="MC-dropout samples")
     ev.add_argument("--seed", type=int, default=None, help="seed of the test split (default: 1748)")
-    ev.add_argument("--figure", type=Path, default=Path("completion_eval.png"), help="PNG to write")
+    ev.add_argument("--figure", type=Path, default=Path("results/completion_eval.png"), help="PNG to write")
     ev.add_argument("--json", action="store_true", help="print the result as JSON")
     ev.set_defaults(func=_cmd_eval)
 

@@ -34,7 +34,7 @@ class TrainConfig(StrictModel):
     seed: int = PAPER_SEED
     n_train: int = 5000
     n_val: int = 200
-    steps: int = 1000
+    steps: int = 500
     batch_size: int = 16
     lr: float = 1e-3
     lr_decay: float = 0.7

@@ -66,8 +66,10 @@ def support_directions(n: int) -> np.ndarray:
 
 
 def _rank(w: np.ndarray) -> int:
-    s = np.linalg.svd(w, compute_uv=False)
-    return int((s > 1e-9 * max(s[0], 1e-300)).sum())
+    """Numerical rank of the (n, 6) set, from the eigenvalues of the 6×6 Gram matrix."""
+    ev = np.clip(np.linalg.eigvalsh(w.T @ w), 0.0, None)
+    s = np.sqrt(ev)
+    return int((s > 1e-7 * max(s.max(), 1e-300)).sum())
 
 
 def _precheck(w: np.ndarray) -> EpsilonResult | None:

@@ -29,7 +29,7 @@ def plot_decision(decision: Decision, path: str | Path, max_grasps_per_cloud: in
         comp = arts.completions
         step = max(1, comp.shape[1] // 400)
         pts = comp[:, ::step].reshape(-1, 3)
-        ax.scatter(pts[:, 0], pts[:, 1], pts[:, 2], s=0.5, c="0.6", alpha=0.25, label=f"{comp.shape[0]} completions")
+        ax.scatter(pts[:, 0], pts[:, 1], pts[:, 2], s=0.6, c="0.45", alpha=0.3, label=f"{comp.shape[0]} completions")
     p = arts.partial
     ax.scatter(p[:, 0], p[:, 1], p[:, 2], s=2, c="tab:red", label="observed")
     n_shown = 0

@@ -1,18 +1,19 @@
 """The planner's collision world: the Z1 harvester against the modelled obstacles, many states at once.
 
-Two phases per batch of configurations (robot base frame):
+Three levels per batch of configurations (robot base frame):
 
-1. broad phase in numpy: the conservative sphere model (:class:`SphereModel`) against distance lower
-   bounds of every obstacle, and sphere pairs for self-collision. A state with no flagged pair is free.
-2. narrow phase with coal for the flagged (state, robot primitive, obstacle) triples only — the exact
-   primitives of ``RobotModel.geom_model`` with ``security_margin``; self-collision flags go through
-   ``pinocchio.computeCollisions``. So the answer is exact for the modelled shapes; the spheres only
+1. one bounding sphere per moving link (and the held fruit) against each obstacle's bounding sphere;
+2. the conservative covering spheres of those links (:class:`SphereModel`) against a distance lower
+   bound of the obstacle's exact shape; self-collision likewise with sphere pairs;
+3. coal on the flagged (state, robot primitive, obstacle) triples only — the exact primitives of
+   ``RobotModel.geom_model`` with ``security_margin``; self-collision flags go through
+   ``pinocchio.computeCollisions``. The answer is exact for the modelled shapes; the spheres only
    decide what needs the exact test.
 
 Every obstacle must stay more than ``margin + resolution / 2`` away from the robot at a checked state.
-With :meth:`CollisionWorld.check_edge` spacing states so that no robot point moves more than
-``resolution`` between neighbours, every point of the continuous motion is within ``resolution / 2``
-of a checked state's point: the whole edge keeps at least ``margin`` from every obstacle.
+:meth:`CollisionWorld.check_edge` spaces states so that no robot point moves more than ``resolution``
+between neighbours; every point of the continuous motion is then within ``resolution / 2`` of a checked
+state's point, so the whole edge keeps at least ``margin`` from every obstacle.
 """
 
 from __future__ import annotations
@@ -32,13 +33,13 @@ log = logging.getLogger(__name__)
 FINGER_GEOMS = ("finger_left", "finger_right")
 
 
-@dataclass
+@dataclass(frozen=True)
 class CheckContext:
     """What one motion phase allows.
 
     Attributes:
         ignore: names of obstacles the fingers may touch (the target fruit in the final approach).
-        ignore_all_links: names of obstacles ignored by every link (the target fruit once attached).
+        ignore_all_links: names of obstacles ignored by every link (the target fruit once held).
         attached_radius: radius [m] of a fruit held at the TCP (checked against the obstacles), or None.
         label: phase name for logs.
     """
@@ -56,13 +57,6 @@ class CheckStats:
     states: int = 0
     narrow: int = 0
     edges: int = 0
-    seconds: float = 0.0
-
-    def add(self, other: CheckStats) -> None:
-        self.states += other.states
-        self.narrow += other.narrow
-        self.edges += other.edges
-        self.seconds += other.seconds
 
 
 @dataclass
@@ -74,6 +68,73 @@ class _Obstacle:
     transform: object
 
 
+class _RobotGeometry:
+    """Robot-only precomputation (spheres, pairs, weights) for one finger opening."""
+
+    def __init__(self, robot: RobotModel, finger_width: float):
+        geoms = robot.geom_model.geometryObjects
+        self.names = [g.name for g in geoms]
+        self.is_finger = np.array([any(g.name.startswith(f) for f in FINGER_GEOMS) for g in geoms])
+        self.joint = np.array([int(g.parentJoint) for g in geoms])
+        self.placements = [np.array(g.placement.homogeneous) for g in geoms]
+        spheres = SphereModel.from_robot(robot)
+        # fingers pre-shaped to `finger_width`: shift their primitives and spheres toward the centre line
+        delta = (robot.gripper_max_width - finger_width) / 2.0
+        if delta > 0:
+            palm = robot.pin_model.frames[robot.pin_model.getFrameId("gripper_palm")].placement
+            x_palm = np.array(palm.rotation)[:, 0]  # closing axis in the joint-6 frame
+            for gi, name in enumerate(self.names):
+                if self.is_finger[gi]:
+                    sign = 1.0 if name.startswith("finger_left") else -1.0  # left sits on the −x side
+                    self.placements[gi] = self.placements[gi].copy()
+                    self.placements[gi][:3, 3] += sign * delta * x_palm
+                    spheres.centre[spheres.geom == gi] += sign * delta * x_palm
+        self.all_spheres = spheres
+        moving = spheres.joint > 0  # the fixed base link cannot move into anything
+        self.spheres = spheres.subset(moving)
+        self.weights = displacement_weights(robot, spheres)
+        # level 1: one bounding sphere per moving joint
+        joints = sorted(set(self.spheres.joint.tolist()))
+        cs, rs = [], []
+        kmax = max(int((self.spheres.joint == j).sum()) for j in joints)
+        self.joint_sph = -np.ones((len(joints), kmax), dtype=int)
+        for k, j in enumerate(joints):
+            idx = np.nonzero(self.spheres.joint == j)[0]
+            c = self.spheres.centre[idx].mean(axis=0)
+            cs.append(c)
+            rs.append(float((np.linalg.norm(self.spheres.centre[idx] - c, axis=1) + self.spheres.radius[idx]).max()))
+            self.joint_sph[k, : len(idx)] = idx
+        self.link_bounds = SphereModel(np.array(joints), np.array(cs), np.array(rs), -np.ones(len(joints), dtype=int))
+        # self-collision: primitive bounding spheres, then sphere pairs, for the robot's filtered pairs
+        pairs = sorted((int(cp.first), int(cp.second)) for cp in robot.geom_model.collisionPairs)
+        pairset = set(pairs)
+        g = spheres.geom
+        a, b = np.triu_indices(len(g), k=1)
+        keep = np.array([(int(g[i]), int(g[j])) in pairset or (int(g[j]), int(g[i])) in pairset for i, j in zip(a, b)])
+        self.self_a, self.self_b = a[keep], b[keep]
+        ng = len(geoms)
+        gj, gc, gr = np.zeros(ng, dtype=int), np.zeros((ng, 3)), np.zeros(ng)
+        for gi in range(ng):
+            sel = spheres.geom == gi
+            if sel.any():
+                c = spheres.centre[sel].mean(axis=0)
+                gj[gi], gc[gi] = spheres.joint[sel][0], c
+                gr[gi] = (np.linalg.norm(spheres.centre[sel] - c, axis=1) + spheres.radius[sel]).max()
+        self.prim_bounds = SphereModel(gj, gc, gr, np.arange(ng))
+        gp = np.array(pairs, dtype=int).reshape(-1, 2)
+        self.gpair_a, self.gpair_b = gp[:, 0], gp[:, 1]
+
+
+_GEOMETRY_CACHE: dict[tuple[int, float], _RobotGeometry] = {}
+
+
+def _robot_geometry(robot: RobotModel, finger_width: float) -> _RobotGeometry:
+    key = (id(robot), round(float(finger_width), 6))
+    if key not in _GEOMETRY_CACHE:
+        _GEOMETRY_CACHE[key] = _RobotGeometry(robot, finger_width)
+    return _GEOMETRY_CACHE[key]
+
+
 class CollisionWorld:
     """Robot vs obstacles (+ self-collision), in the robot base frame.
 
@@ -83,10 +144,11 @@ class CollisionWorld:
         T_world_base: (4, 4) robot base pose in the world.
         margin: distance [m] kept from every obstacle.
         resolution: largest displacement [m] of any robot point between checked states of an edge.
+        finger_width: jaw opening [m] the fingers are modelled at (default fully open).
     """
 
     def __init__(self, robot: RobotModel, obstacles: list[ObstacleSpec], T_world_base: np.ndarray,
-                 margin: float = 0.002, resolution: float = 0.002):
+                 margin: float = 0.002, resolution: float = 0.002, finger_width: float | None = None):
         import coal
 
         self.robot = robot
@@ -94,18 +156,13 @@ class CollisionWorld:
         self.resolution = float(resolution)
         self.eff_margin = self.margin + self.resolution / 2.0
         self.T_world_base = np.asarray(T_world_base, dtype=float)
-        T_base_world = np.linalg.inv(self.T_world_base)
+        fw = robot.gripper_max_width if finger_width is None else float(np.clip(finger_width, 0.0, robot.gripper_max_width))
+        self.finger_width = fw
+        self.geo = _robot_geometry(robot, fw)
         self.kin = BatchKinematics(robot)
-        spheres = SphereModel.from_robot(robot)
-        self.self_spheres = spheres
-        self.spheres = spheres.subset(spheres.joint > 0)  # the fixed base link cannot move into anything
-        self.weights = displacement_weights(robot, spheres)
-        geoms = robot.geom_model.geometryObjects
-        self.geom_names = [g.name for g in geoms]
-        self.geom_is_finger = np.array([any(g.name.startswith(f) for f in FINGER_GEOMS) for g in geoms])
-        self.geom_placements = [np.array(g.placement.homogeneous) for g in geoms]
-        self.geom_joint = np.array([int(g.parentJoint) for g in geoms])
+        self.weights = self.geo.weights
         self.tcp_in_j6 = np.array(robot.pin_model.frames[robot.tcp_frame_id].placement.homogeneous)
+        T_base_world = np.linalg.inv(self.T_world_base)
         self.obstacles: list[_Obstacle] = []
         for spec in obstacles:
             validate_spec(spec)
@@ -113,115 +170,113 @@ class CollisionWorld:
             self.obstacles.append(_Obstacle(spec, T, DistanceBound(spec, T), coal_shape(spec),
                                             coal.Transform3s(T[:3, :3], T[:3, 3])))
         self.names = [o.spec.name for o in self.obstacles]
-        if self.obstacles:
-            self.obs_centres = np.array([o.T_base_obs[:3, 3] for o in self.obstacles])
-            self.obs_radii = np.array([o.bound.bound_radius for o in self.obstacles])
-        else:
-            self.obs_centres = np.zeros((0, 3))
-            self.obs_radii = np.zeros(0)
-        # self-collision sphere pairs from the robot's filtered geometry pairs
-        pairs = {(cp.first, cp.second) for cp in robot.geom_model.collisionPairs}
-        g = self.self_spheres.geom
-        a, b = np.triu_indices(len(g), k=1)
-        keep = np.array([(int(g[i]), int(g[j])) in pairs or (int(g[j]), int(g[i])) in pairs for i, j in zip(a, b)])
-        self.self_a, self.self_b = a[keep], b[keep]
-        # level-1 self test: one bounding sphere per robot primitive (about its spheres' centroid)
-        ng = len(geoms)
-        self.gb_joint = np.zeros(ng, dtype=int)
-        self.gb_centre = np.zeros((ng, 3))
-        self.gb_radius = np.zeros(ng)
-        for gi in range(ng):
-            sel = self.self_spheres.geom == gi
-            if not sel.any():
-                continue
-            c = self.self_spheres.centre[sel].mean(axis=0)
-            self.gb_joint[gi] = self.self_spheres.joint[sel][0]
-            self.gb_centre[gi] = c
-            self.gb_radius[gi] = (np.linalg.norm(self.self_spheres.centre[sel] - c, axis=1)
-                                  + self.self_spheres.radius[sel]).max()
-        gp = np.array(sorted(pairs)) if pairs else np.zeros((0, 2), dtype=int)
-        self.gpair_a, self.gpair_b = gp[:, 0], gp[:, 1]
-        self._gb = SphereModel(self.gb_joint, self.gb_centre, self.gb_radius, np.arange(ng))
+        self.obs_centres = np.array([o.T_base_obs[:3, 3] for o in self.obstacles]).reshape(-1, 3)
+        self.obs_radii = np.array([o.bound.bound_radius for o in self.obstacles])
         self._req = coal.CollisionRequest()
         self._req.security_margin = self.eff_margin
         self._coal = coal
+        self._ignore_cache: dict[tuple, np.ndarray] = {}
 
     # ------------------------------------------------------------------ states
     def tcp_poses(self, frames: np.ndarray) -> np.ndarray:
         """(N, 4, 4) TCP poses (base frame) from joint frames (N, 7, 4, 4)."""
         return frames[:, 6] @ self.tcp_in_j6
 
-    def check_states(self, Q: np.ndarray, ctx: CheckContext | None = None, stats: CheckStats | None = None,
-                     first_only: bool = False) -> np.ndarray:
+    def check_states(self, Q: np.ndarray, ctx: CheckContext | None = None, stats: CheckStats | None = None
+                     ) -> np.ndarray:
         """Collision flags (N,) bool (True = in collision) for configurations ``Q`` (N, 6) [rad].
 
-        States outside the joint limits count as in collision. ``first_only`` may stop after the first
-        colliding state (the remaining flags are then False and must not be trusted).
+        States outside the joint limits count as in collision.
         """
         ctx = ctx or CheckContext()
         Q = np.atleast_2d(np.asarray(Q, dtype=float))
-        n = len(Q)
         if stats is not None:
-            stats.states += n
+            stats.states += len(Q)
         lim = self.robot.limits
         bad = np.any(Q < lim.lower - 1e-9, axis=1) | np.any(Q > lim.upper + 1e-9, axis=1)
         frames = self.kin.joint_frames(Q)
-        bad |= self._obstacle_hits(frames, ctx, stats, first_only and bad.any())
+        bad |= self._obstacle_hits(frames, ctx, stats, ~bad)
         bad |= self._self_hits(Q, frames, ~bad, stats)
         return bad
 
-    def _obstacle_hits(self, frames, ctx: CheckContext, stats, skip: bool) -> np.ndarray:
+    def _ignored(self, ctx: CheckContext) -> np.ndarray:
+        """(S + 1, M) bool: sphere s (last row: held fruit) may touch obstacle m in this context."""
+        key = (ctx.ignore, ctx.ignore_all_links)
+        if key not in self._ignore_cache:
+            S = len(self.geo.spheres.radius)
+            ign = np.zeros((S + 1, len(self.obstacles)), dtype=bool)
+            finger = np.append(self.geo.is_finger[self.geo.spheres.geom], False)
+            for m, name in enumerate(self.names):
+                if name in ctx.ignore_all_links:
+                    ign[:, m] = True
+                elif name in ctx.ignore:
+                    ign[finger, m] = True
+            self._ignore_cache[key] = ign
+        return self._ignore_cache[key]
+
+    def _obstacle_hits(self, frames, ctx: CheckContext, stats, active: np.ndarray) -> np.ndarray:
         n = frames.shape[0]
         hit = np.zeros(n, dtype=bool)
-        if not self.obstacles or skip:
+        if not self.obstacles or not active.any():
             return hit
-        C = self.spheres.world_centres(frames)  # (N, S, 3)
-        R = self.spheres.radius
-        G = self.spheres.geom
-        if ctx.attached_radius is not None:
-            tcp = self.tcp_poses(frames)[:, :3, 3]
-            C = np.concatenate([C, tcp[:, None, :]], axis=1)
-            R = np.append(R, ctx.attached_radius)
-            G = np.append(G, -1)
-        # coarse: sphere centres vs obstacle bounding spheres
-        diff = C[:, :, None, :] - self.obs_centres[None, None]  # (N, S, M, 3)
-        d2 = np.einsum("nsmk,nsmk->nsm", diff, diff)
-        cand = d2 < (R[None, :, None] + self.obs_radii[None, None, :] + self.eff_margin) ** 2
-        for m, ob in enumerate(self.obstacles):
-            name = ob.spec.name
-            if name in ctx.ignore_all_links:
-                cand[:, :, m] = False
-            elif name in ctx.ignore:
-                finger = np.append(self.geom_is_finger, False)[G]
-                cand[:, finger, m] = False
-        ns, ss, ms = np.nonzero(cand)
+        geo = self.geo
+        held = ctx.attached_radius is not None
+        tcp = self.tcp_poses(frames)[:, :3, 3] if held else None
+        # level 1: link bounding spheres vs obstacle bounding spheres -> (state, link, obstacle)
+        L = geo.link_bounds.world_centres(frames)
+        Lr = geo.link_bounds.radius
+        if held:
+            L = np.concatenate([L, tcp[:, None]], axis=1)
+            Lr = np.append(Lr, ctx.attached_radius)
+        diff = L[:, :, None, :] - self.obs_centres[None, None]
+        d2 = np.einsum("nlmk,nlmk->nlm", diff, diff)
+        cand = d2 < (Lr[None, :, None] + self.obs_radii[None, None, :] + self.eff_margin) ** 2
+        cand &= active[:, None, None]
+        ns, ls, ms = np.nonzero(cand)
         if len(ns) == 0:
             return hit
-        # fine: per-shape distance lower bounds on the candidates only
+        # level 2: the link's covering spheres vs the obstacle's distance bound
+        S = len(geo.spheres.radius)
+        sph = np.full((len(ns), geo.joint_sph.shape[1]), -1, dtype=int)
+        body = ls < len(geo.link_bounds.radius)
+        sph[body] = geo.joint_sph[ls[body]]
+        sph[~body, 0] = S  # the held fruit
+        rep = sph.shape[1]
+        ns, ms, ss = np.repeat(ns, rep), np.repeat(ms, rep), sph.ravel()
+        keep = ss >= 0
+        ns, ms, ss = ns[keep], ms[keep], ss[keep]
+        keep = ~self._ignored(ctx)[ss, ms]
+        ns, ms, ss = ns[keep], ms[keep], ss[keep]
+        if len(ns) == 0:
+            return hit
+        C = geo.spheres.world_centres(frames)
+        R = geo.spheres.radius
+        if held:
+            C = np.concatenate([C, tcp[:, None]], axis=1)
+            R = np.append(R, ctx.attached_radius)
         flag = np.zeros(len(ns), dtype=bool)
         for m in np.unique(ms):
-            sel = ms == m
-            dist = self.obstacles[m].bound(C[ns[sel], ss[sel]])
-            flag[sel] = dist < R[ss[sel]] + self.eff_margin
-        ns, gs, ms = ns[flag], G[ss[flag]], ms[flag]
-        if len(ns) == 0:
+            sel = np.nonzero(ms == m)[0]
+            flag[sel] = self.obstacles[m].bound(C[ns[sel], ss[sel]]) < R[ss[sel]] + self.eff_margin
+        if not flag.any():
             return hit
-        # exact: coal on unique (state, primitive, obstacle) triples
-        triples = np.unique(np.stack([ns, gs, ms], axis=1), axis=0)
+        ns, ms, ss = ns[flag], ms[flag], ss[flag]
+        gs = np.where(ss < S, geo.spheres.geom[np.minimum(ss, S - 1)], -1)
+        # level 3: coal on unique (state, primitive, obstacle) triples
         coal = self._coal
-        for k, gi, m in triples:
+        for k, gi, m in np.unique(np.stack([ns, gs, ms], axis=1), axis=0):
             if hit[k]:
                 continue
             if stats is not None:
                 stats.narrow += 1
-            if gi < 0:  # attached fruit: a sphere at the TCP
+            if gi < 0:
                 T = self.tcp_poses(frames[k : k + 1])[0]
                 shape = coal.Sphere(float(ctx.attached_radius))
             else:
-                T = frames[k, self.geom_joint[gi]] @ self.geom_placements[gi]
+                T = frames[k, geo.joint[gi]] @ geo.placements[gi]
                 shape = self.robot.geom_model.geometryObjects[int(gi)].geometry
-            res = coal.CollisionResult()
             ob = self.obstacles[m]
+            res = coal.CollisionResult()
             if coal.collide(shape, coal.Transform3s(T[:3, :3], T[:3, 3]), ob.shape, ob.transform, self._req, res):
                 hit[k] = True
         return hit
@@ -231,24 +286,21 @@ class CollisionWorld:
 
         hit = np.zeros(len(Q), dtype=bool)
         idx = np.nonzero(active)[0]
-        if len(idx) == 0:
+        if len(idx) == 0 or len(self.geo.gpair_a) == 0:
             return hit
-        pad = self.resolution / 2.0
-        # level 1: bounding sphere per primitive, only the filtered primitive pairs
-        Cg = self._gb.world_centres(frames[idx])
-        diff = Cg[:, self.gpair_a] - Cg[:, self.gpair_b]
-        lim1 = (self.gb_radius[self.gpair_a] + self.gb_radius[self.gpair_b] + pad) ** 2
+        geo, pad = self.geo, self.resolution / 2.0
+        Cg = geo.prim_bounds.world_centres(frames[idx])
+        diff = Cg[:, geo.gpair_a] - Cg[:, geo.gpair_b]
+        lim1 = (geo.prim_bounds.radius[geo.gpair_a] + geo.prim_bounds.radius[geo.gpair_b] + pad) ** 2
         idx = idx[np.any(np.einsum("npk,npk->np", diff, diff) < lim1, axis=1)]
         if len(idx) == 0:
             return hit
-        # level 2: covering spheres
-        C = self.self_spheres.world_centres(frames[idx])
-        r = self.self_spheres.radius
-        diff = C[:, self.self_a] - C[:, self.self_b]
-        lim2 = (r[self.self_a] + r[self.self_b] + pad) ** 2
-        flagged = idx[np.any(np.einsum("npk,npk->np", diff, diff) < lim2, axis=1)]
+        C = geo.all_spheres.world_centres(frames[idx])
+        r = geo.all_spheres.radius
+        diff = C[:, geo.self_a] - C[:, geo.self_b]
+        lim2 = (r[geo.self_a] + r[geo.self_b] + pad) ** 2
         rm = self.robot
-        for k in flagged:
+        for k in idx[np.any(np.einsum("npk,npk->np", diff, diff) < lim2, axis=1)]:
             if stats is not None:
                 stats.narrow += 1
             if pin.computeCollisions(rm.pin_model, rm.pin_data, rm.geom_model, rm.geom_data, Q[k], True):
@@ -260,23 +312,23 @@ class CollisionWorld:
         return not bool(self.check_states(np.asarray(q, dtype=float)[None], ctx, stats)[0])
 
     def colliding_obstacles(self, q: np.ndarray, ctx: CheckContext | None = None) -> list[str]:
-        """Names of the obstacles (and ``"self"``) in collision at ``q`` (6,): for failure messages."""
+        """Names of the obstacles (and ``"self"``, ``"joint_limits"``) in collision at ``q`` (6,)."""
         ctx = ctx or CheckContext()
-        frames = self.kin.joint_frames(np.asarray(q, dtype=float)[None])
-        out = []
-        full = list(self.obstacles)
-        for m, ob in enumerate(full):
-            self.obstacles = [ob]
-            self.obs_centres, self.obs_radii = ob.T_base_obs[None, :3, 3], np.array([ob.bound.bound_radius])
-            try:
-                if self._obstacle_hits(frames, ctx, None, False)[0]:
+        q = np.asarray(q, dtype=float)
+        out = [] if self.robot.limits.contains(q) else ["joint_limits"]
+        frames = self.kin.joint_frames(q[None])
+        full, centres, radii = self.obstacles, self.obs_centres, self.obs_radii
+        names, cache = self.names, self._ignore_cache
+        try:
+            for m, ob in enumerate(full):
+                self.obstacles, self.names, self._ignore_cache = [ob], [ob.spec.name], {}
+                self.obs_centres, self.obs_radii = centres[m : m + 1], radii[m : m + 1]
+                if self._obstacle_hits(frames, ctx, None, np.array([True]))[0]:
                     out.append(ob.spec.name)
-            finally:
-                self.obstacles = full
-        if full:
-            self.obs_centres = np.array([o.T_base_obs[:3, 3] for o in full])
-            self.obs_radii = np.array([o.bound.bound_radius for o in full])
-        if self._self_hits(np.asarray(q, dtype=float)[None], frames, np.array([True]), None)[0]:
+        finally:
+            self.obstacles, self.obs_centres, self.obs_radii = full, centres, radii
+            self.names, self._ignore_cache = names, cache
+        if self._self_hits(q[None], frames, np.array([True]), None)[0]:
             out.append("self")
         return out
 
@@ -290,42 +342,34 @@ class CollisionWorld:
         return max(1, int(np.ceil(disp / self.resolution)))
 
     def check_edge(self, qa: np.ndarray, qb: np.ndarray, ctx: CheckContext | None = None,
-                   stats: CheckStats | None = None, check_ends: bool = True) -> bool:
-        """True when the straight joint-space edge qa → qb (6,) is collision-free (dense, early exit).
+                   stats: CheckStats | None = None, include_start: bool = False) -> bool:
+        """True when the straight joint-space edge qa → qb (6,) is collision-free.
 
-        States are visited coarse-to-fine (bit-reversed order) in growing batches, so a blocked edge
-        is usually rejected after a few dozen states.
+        The end state qb is always checked, qa only with ``include_start`` (it is usually known free).
+        States are visited coarse-to-fine (bit-reversed order) in growing batches with early exit.
         """
         qa, qb = np.asarray(qa, dtype=float), np.asarray(qb, dtype=float)
-        n = self.edge_steps(qa, qb, (ctx.attached_radius if ctx else None))
+        n = self.edge_steps(qa, qb, ctx.attached_radius if ctx else None)
         if stats is not None:
             stats.edges += 1
-        ts = _coarse_to_fine(n, check_ends)
-        start = 0
-        batch = 16
-        while start < len(ts):
-            t = ts[start : start + batch]
-            Q = qa + (qb - qa) * t[:, None]
-            if self.check_states(Q, ctx, stats, first_only=True).any():
+        k = np.arange(0 if include_start else 1, n + 1)
+        return self._check_ordered(qa + (qb - qa) * (k[_coarse_to_fine_order(len(k))] / n)[:, None], ctx, stats)
+
+    def _check_ordered(self, Q: np.ndarray, ctx, stats, first: int = 16) -> bool:
+        start, batch = 0, first
+        while start < len(Q):
+            if self.check_states(Q[start : start + batch], ctx, stats).any():
                 return False
             start += batch
             batch *= 4
         return True
 
     def check_path(self, path: np.ndarray, ctx: CheckContext | None = None, stats: CheckStats | None = None) -> bool:
-        """True when every edge of the polyline ``path`` (n, 6) is free (its end states included)."""
+        """True when every state and edge of the polyline ``path`` (n, 6) is free (its ends included)."""
         Q = self.densify(path, ctx)
         if stats is not None:
             stats.edges += max(1, len(np.atleast_2d(path)) - 1)
-        order = _coarse_to_fine(len(Q) - 1, True)
-        idx = np.rint(order * (len(Q) - 1)).astype(int)
-        start, batch = 0, 32
-        while start < len(idx):
-            if self.check_states(Q[idx[start : start + batch]], ctx, stats, first_only=True).any():
-                return False
-            start += batch
-            batch *= 4
-        return True
+        return self._check_ordered(Q[_coarse_to_fine_order(len(Q))], ctx, stats, first=32)
 
     def densify(self, path: np.ndarray, ctx: CheckContext | None = None) -> np.ndarray:
         """(m, 6) states along the polyline ``path`` (n, 6), spaced by the displacement bound (ends included)."""
@@ -334,20 +378,17 @@ class CollisionWorld:
         parts = [path[:1]]
         for a, b in zip(path[:-1], path[1:]):
             n = self.edge_steps(a, b, r)
-            t = np.arange(1, n + 1)[:, None] / n
-            parts.append(a + (b - a) * t)
+            parts.append(a + (b - a) * (np.arange(1, n + 1)[:, None] / n))
         return np.concatenate(parts, axis=0)
 
 
-def _coarse_to_fine(n: int, ends: bool) -> np.ndarray:
-    """Parameters k / n, k = 0 … n (ends optional), ordered so every prefix is spread over [0, 1]."""
-    k = np.arange(0 if ends else 1, n + 1 if ends else n)
-    if len(k) == 0:
-        return np.zeros(0)
-    bits = max(1, int(np.ceil(np.log2(n + 1))))
+def _coarse_to_fine_order(m: int) -> np.ndarray:
+    """A permutation of 0 … m−1 whose every prefix is spread evenly (bit-reversal order)."""
+    if m <= 0:
+        return np.zeros(0, dtype=int)
+    bits = max(1, int(np.ceil(np.log2(m))))
+    k = np.arange(m)
     rev = np.zeros_like(k)
     for b in range(bits):
         rev |= ((k >> b) & 1) << (bits - 1 - b)
-    order = np.argsort(rev, kind="stable")
-    return k[order] / float(n)
-
+    return np.argsort(rev, kind="stable")

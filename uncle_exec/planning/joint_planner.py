@@ -64,7 +64,7 @@ def plan_joint_path(world: CollisionWorld, q_start: np.ndarray, q_goal: np.ndarr
         hits = world.colliding_obstacles(q_goal, ctx)
         return JointPlanResult(None, "goal_in_collision", "", time.perf_counter() - t0,
                                "goal configuration collides with " + (", ".join(hits) or "joint limits"))
-    if try_straight and world.check_edge(q_start, q_goal, ctx, stats, check_ends=False):
+    if try_straight and world.check_edge(q_start, q_goal, ctx, stats):
         return JointPlanResult(np.stack([q_start, q_goal]), None, "straight", time.perf_counter() - t0)
     remaining = time_budget - (time.perf_counter() - t0)
     if remaining <= 0:
@@ -95,7 +95,7 @@ def _ompl(world, q_start, q_goal, ctx, planner, budget, simplify_time, range_, s
         def checkMotion(self, s1, s2, *args):
             a = np.array([s1[i] for i in range(6)])
             b = np.array([s2[i] for i in range(6)])
-            return world.check_edge(a, b, ctx, stats, check_ends=False)
+            return world.check_edge(a, b, ctx, stats)
 
     mv = _DenseMotion(si)
     si.setMotionValidator(mv)

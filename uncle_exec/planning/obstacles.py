@@ -192,3 +192,76 @@ class DistanceBound:
         if self.shape == "hull":
             return (p @ self.normals.T + self.offsets).max(axis=-1)
         raise ObstacleError(f"unknown shape {self.shape!r}")
+
+
+_SHAPE_CODES = {"sphere": 0, "box": 1, "cylinder": 2, "capsule": 3, "ellipsoid": 4, "hull": 5}
+
+
+class ObstacleSet:
+    """Distance lower bounds for many obstacles at once (all given in one reference frame).
+
+    Args:
+        specs: the obstacles.
+        poses: (M, 4, 4) ``T_ref_obs`` of each obstacle in the frame the query points use.
+    """
+
+    def __init__(self, specs: list[ObstacleSpec], poses: np.ndarray):
+        m = len(specs)
+        self.code = np.array([_SHAPE_CODES[s.shape] for s in specs], dtype=int)
+        self.R = np.zeros((m, 3, 3))  # obstacle-from-ref rotation (R_obs^T)
+        self.t = np.zeros((m, 3))  # obstacle-from-ref translation
+        self.centre = np.zeros((m, 3))
+        self.size = np.zeros((m, 3))
+        self.radius = np.zeros(m)  # bounding radius
+        planes = []
+        for i, (s, T) in enumerate(zip(specs, poses)):
+            Ti = invert_pose(T)
+            self.R[i], self.t[i], self.centre[i] = Ti[:3, :3], Ti[:3, 3], T[:3, 3]
+            sz = np.atleast_1d(np.asarray(s.size, dtype=float))
+            self.size[i, : min(3, len(sz))] = sz[:3]
+            self.radius[i] = bounding_radius(s)
+            if s.shape == "hull":
+                planes.append(_hull_planes(np.asarray(s.vertices, dtype=float)))
+            else:
+                planes.append(None)
+        kmax = max([len(p[1]) for p in planes if p is not None], default=1)
+        self.normals = np.zeros((m, kmax, 3))
+        self.offsets = np.full((m, kmax), -1e9)  # padding planes never win the max
+        for i, p in enumerate(planes):
+            if p is not None:
+                self.normals[i, : len(p[1])], self.offsets[i, : len(p[1])] = p
+        self.present = set(self.code.tolist())
+
+    def __len__(self) -> int:
+        return len(self.code)
+
+    def pair_bounds(self, points: np.ndarray, idx: np.ndarray) -> np.ndarray:
+        """Lower bound [m] of the distance from ``points[k]`` (K, 3) to obstacle ``idx[k]`` (K,); (K,)."""
+        out = np.empty(len(idx))
+        code = self.code[idx]
+        for c in self.present:
+            sel = np.nonzero(code == c)[0] if len(self.present) > 1 else np.arange(len(idx))
+            if len(sel) == 0:
+                continue
+            o = idx[sel]
+            pts = points[sel]
+            if c == 0:
+                d = pts - self.centre[o]
+                out[sel] = np.sqrt(np.einsum("ki,ki->k", d, d)) - self.size[o, 0]
+                continue
+            p = np.einsum("kij,kj->ki", self.R[o], pts) + self.t[o]
+            s = self.size[o]
+            if c == 1:
+                q = np.abs(p) - s
+                out[sel] = np.linalg.norm(np.maximum(q, 0.0), axis=1) + np.minimum(q.max(axis=1), 0.0)
+            elif c == 2:
+                q = np.stack([np.hypot(p[:, 0], p[:, 1]) - s[:, 0], np.abs(p[:, 2]) - s[:, 1] / 2.0], axis=1)
+                out[sel] = np.linalg.norm(np.maximum(q, 0.0), axis=1) + np.minimum(q.max(axis=1), 0.0)
+            elif c == 3:
+                z = np.clip(p[:, 2], -s[:, 1] / 2.0, s[:, 1] / 2.0)
+                out[sel] = np.sqrt(p[:, 0] ** 2 + p[:, 1] ** 2 + (p[:, 2] - z) ** 2) - s[:, 0]
+            elif c == 4:
+                out[sel] = s.min(axis=1) * (np.linalg.norm(p / s, axis=1) - 1.0)
+            else:
+                out[sel] = (np.einsum("kpi,ki->kp", self.normals[o], p) + self.offsets[o]).max(axis=1)
+        return out

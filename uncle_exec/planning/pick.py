@@ -166,7 +166,9 @@ def _world_for(scene: PlanningScene, profile: PlannerProfile, target_fruit_id: i
             target_name = f"fruit_{target_fruit_id}"
             specs.append(ObstacleSpec(target_name, "fruit", "sphere", np.array([target_radius]),
                                       make_pose(target_centre), fruit_id=target_fruit_id))
-    world = CollisionWorld(scene.robot, specs, scene.T_world_base, profile.margin, profile.motion_resolution)
+    opening = None if target_radius is None else 2.0 * target_radius + profile.pregrasp_opening
+    world = CollisionWorld(scene.robot, specs, scene.T_world_base, profile.margin, profile.motion_resolution,
+                           finger_width=opening)
     return world, target_name
 
 
@@ -225,9 +227,10 @@ def plan_pick(scene: PlanningScene, target_fruit_id: int, grasp, profile: Planne
     except ObstacleError as exc:
         return fail("input", "bad_input", str(exc))
     target = next((o for o in world.obstacles if o.spec.name == target_name), None)
+    # the held fruit: a sphere at the TCP around the target's model, without the obstacle clearance
     attached_r = (float(np.linalg.norm(target.spec.pose[:3, 3] - T_grasp[:3, 3])) + bounding_radius(target.spec)
-                  if target is not None else width / 2.0)
-    attached_r = min(attached_r, 0.05)
+                  - profile.clearance if target is not None else width / 2.0)
+    attached_r = float(np.clip(attached_r, width / 2.0, 0.05))
     held = tuple(n for n in [target_name] + [o.spec.name for o in world.obstacles if _is_target_stem(o.spec, target_fruit_id)] if n)
     ctx_transit = CheckContext(label="transit")
     ctx_approach = CheckContext(ignore=held, label="approach")

@@ -48,6 +48,8 @@ class PlannerProfile(StrictModel):
         lift_back: detach pull back along −approach [m]; lift_up: and upwards (+z world) [m].
         retreat: further move back along −approach after the lift [m].
         cartesian_step: spacing of IK waypoints on the straight Cartesian approach / lift [m].
+        pregrasp_opening: the jaw opens to the grasp width plus this [m] (capped at the maximum) for the
+            approach; the planner models the fingers at that opening.
         seed: OMPL / IK random seed.
     """
 
@@ -67,6 +69,7 @@ class PlannerProfile(StrictModel):
     lift_up: float = Field(0.02, ge=0.0, le=0.3)
     retreat: float = Field(0.08, ge=0.0, le=0.5)
     cartesian_step: float = Field(0.005, gt=0.0, le=0.05)
+    pregrasp_opening: float = Field(0.015, ge=0.0, le=0.1)
     seed: int = 0
     ik: IKSettings = Field(default_factory=IKSettings)
 

@@ -460,6 +460,30 @@ def _edge_invalid(
     return validity is not None and not all(bool(validity(p)) for p in P)
 
 
+def polyline_tube(path: Any, radius: float) -> Callable[[np.ndarray], bool]:
+    """A validity callback for blended mode: ``q`` (6,) is valid when it lies within ``radius``
+    [rad] (Euclidean, joint space) of the polyline ``path`` (n, 6) the planner validated.
+
+    With the Z1's reach (< 1 m) a joint-space deviation r moves the TCP by less than about r metres,
+    so ``radius`` = 1e-3 keeps a blended trajectory within ~1 mm of the checked path.
+    """
+    wp = np.asarray(path, float).reshape(-1, DOF)
+    a, d = wp[:-1], np.diff(wp, axis=0)
+    L2 = np.einsum("ij,ij->i", d, d)
+    keep = L2 > 0
+    a, d, L2 = a[keep], d[keep], L2[keep]
+    r = float(radius)
+
+    def valid(q: np.ndarray) -> bool:
+        q = np.asarray(q, float).reshape(DOF)
+        if len(a) == 0:
+            return bool(np.linalg.norm(q - wp[0]) <= r)
+        s = np.clip(np.einsum("ij,ij->i", q - a, d) / L2, 0.0, 1.0)
+        return bool(np.min(np.linalg.norm(q - a - s[:, None] * d, axis=1)) <= r)
+
+    return valid
+
+
 def parameterize_segments(
     segments: Sequence[Any],
     limits: JointLimitsLike,
@@ -474,3 +498,11 @@ def parameterize_segments(
         name = str(getattr(seg, "name", "motion"))
         out.append((name, time_parameterize(seg.q, limits, dt, scale=scale, name=name, **kwargs)))
     return out
+
+
+def parameterize_dense(path: Any, limits: JointLimitsLike, dt: float, scale: float = 1.0, tube: float = 1e-3,
+                       name: str = "motion") -> JointTrajectory:
+    """For densely sampled paths (Cartesian lines solved by IK every few mm): blended mode inside a
+    ``tube`` [rad] around the validated polyline (:func:`polyline_tube`), so the arm does not stop
+    at every point; edges whose blend leaves the tube rest at their ends."""
+    return time_parameterize(path, limits, dt, scale=scale, mode="blended", validity=polyline_tube(path, tube), name=name)

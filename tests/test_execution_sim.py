@@ -1,0 +1,121 @@
+"""The PyBullet backend on the greenhouse scene: a planned pick, gripping, obstacle hits."""
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from uncle_exec.errors import UserError
+from uncle_exec.execution.contacts import summarize
+from uncle_exec.execution.pybullet_backend import PyBulletBackend
+from uncle_exec.geometry import ObstacleSpec, invert_pose, make_pose, transform_points
+from uncle_exec.planning.trajectory import parameterize_segments, time_parameterize
+
+
+def fruit_centroid(world, fid):
+    f = world.fruits[fid]
+    return transform_points(world.fruit_pose(fid), f.shape.centroid()[None])[0]
+
+
+def fruit_specs(world):
+    return [
+        ObstacleSpec(f"fruit_{f.fruit_id}", "fruit", "sphere", np.array([f.shape.bounding_radius()]),
+                     make_pose(fruit_centroid(world, f.fruit_id)), fruit_id=f.fruit_id)
+        for f in world.fruits
+    ]
+
+
+def centroid_grasp(world, fid, pitch=0.3):
+    """A centroid grasp approaching along +x tilted ``pitch`` rad downwards, jaws horizontal."""
+    z = np.array([np.cos(pitch), 0.0, -np.sin(pitch)])
+    x = np.array([0.0, 1.0, 0.0])
+    G = np.eye(4)
+    G[:3, 0], G[:3, 1], G[:3, 2], G[:3, 3] = x, np.cross(z, x), z, fruit_centroid(world, fid)
+    return SimpleNamespace(pose=G, width=2 * world.fruits[fid].shape.max_radius)
+
+
+@pytest.fixture(scope="module")
+def world():
+    from uncle_exec.world.scene import World
+
+    w = World.build("greenhouse", seed=0)
+    yield w
+    w.close()
+
+
+@pytest.fixture(scope="module")
+def pick(world):
+    from uncle_exec.planning.pick import PlanningScene, PickPlan, plan_pick
+
+    scene = PlanningScene(world.robot, world.T_world_base, world.static_obstacle_specs() + fruit_specs(world),
+                          world.arm.get_q())
+    grasp = centroid_grasp(world, 0)
+    plan = plan_pick(scene, 0, grasp, "fruit_aware")
+    if not isinstance(plan, PickPlan):
+        pytest.skip(f"the planner found no pick for this scene: {plan}")
+    return plan, grasp
+
+
+def test_tracks_a_planned_pick_and_grips(world, pick):
+    plan, grasp = pick
+    b = PyBulletBackend(world, target_fruit_id=0)
+    trajs = dict(parameterize_segments(plan.segments, world.robot.limits, b.dt))
+    for name in ("transit", "approach"):
+        rep = b.execute(trajs[name], name)
+        assert rep.ok, rep.reason
+        assert rep.max_error <= 0.02, (name, rep.max_tracking_error)
+        assert rep.n_commands == len(trajs[name])
+    # the grasp pose: the TCP is within 5 mm of where the grasp wants it
+    tcp = world.arm.tcp_pose_world()
+    assert np.linalg.norm(tcp[:3, 3] - grasp.pose[:3, 3]) <= 0.005
+    assert rep.tcp_error <= 0.005
+    np.testing.assert_allclose(b.state().q, plan.q_grasp, atol=0.02)
+    # force-limited closing stops on the fruit, at about its diameter, with both jaws in contact
+    g = b.gripper(0.0, 8.0)
+    assert g.contact and g.reason in ("contact", "force_limit")
+    d = 2 * world.fruits[0].shape.max_radius
+    assert abs(g.width - d) < 0.006
+    assert g.force <= 2 * 8.0 * 1.05  # the averaged jaw forces stay at the commanded limit
+    assert b.monitor.holding
+    rep = b.execute(trajs["lift"], "lift")
+    assert rep.ok and rep.max_error <= 0.02
+    assert all(e.phase in ("transit", "approach", "grip", "lift") for e in b.events())
+    assert all(e.kind != "obstacle_hit" or e.fruit_id != 0 for e in b.events())
+
+
+def test_neighbour_contact_is_an_obstacle_hit_with_its_fruit_id():
+    from uncle_exec.planning.ik import solve_ik
+    from uncle_exec.world.scene import World
+
+    w = World.build("greenhouse", seed=0)
+    try:
+        b = PyBulletBackend(w, target_fruit_id=0)
+        # drive a finger straight through fruit 1 (a neighbour of the target): the jaw centre goes
+        # half an opening beside the fruit's centroid
+        G = centroid_grasp(w, 1, pitch=0.6).pose
+        G[:3, 3] -= G[:3, 0] * w.robot.gripper_max_width / 2
+        T_base = invert_pose(w.T_world_base) @ G
+        ik = solve_ik(w.robot, T_base, w.arm.get_q(), np.random.default_rng(0))
+        assert ik.ok, ik.detail
+        tr = time_parameterize(np.array([w.arm.get_q(), ik.q]), w.robot.limits, b.dt, scale=0.5)
+        rep = b.execute(tr, "transit")
+        hits = [e for e in rep.events if e.kind == "obstacle_hit"]
+        assert 1 in {e.fruit_id for e in hits}
+        assert all(e.fruit_id != 0 and e.phase == "transit" and e.force >= 0 for e in hits)
+        first = next(e for e in hits if e.fruit_id == 1)
+        assert first.body == "fruit:1" and first.link  # which robot link touched it
+        assert summarize(b.events())["obstacle_hit"] == len([e for e in b.events() if e.kind == "obstacle_hit"])
+    finally:
+        w.close()
+
+
+def test_bad_streams_are_refused_in_sim(world):
+    b = PyBulletBackend(world)
+    q = world.arm.get_q()
+    far = time_parameterize(np.array([q + 0.3, q]), world.robot.limits, b.dt)
+    rep = b.execute(far)
+    assert not rep.ok and "from the trajectory start" in rep.reason
+    with pytest.raises(UserError, match="re-generate"):
+        b.execute(time_parameterize(np.array([q, q + 0.1]), world.robot.limits, 0.002))
+    with pytest.raises(UserError):
+        b.gripper(float("nan"))
