@@ -1,5 +1,5 @@
 # Fruit-aware planning: every non-target fruit is an obstacle, fitted to its (completed) cloud as a
-# bounding sphere inflated by `clearance`. Straight joint-space line first, RRTConnect when blocked.
+# PCA ellipsoid holding every point, inflated by `clearance`. Straight joint-space line first, RRTConnect when blocked.
 name: fruit_aware
 planner: RRTConnect
 range: 0.0               # rad; 0 = OMPL default
@@ -10,7 +10,7 @@ motion_resolution: 0.002 # m: no robot point moves more than this between checke
 margin: 0.002            # m kept from every modelled obstacle
 clearance: 0.005         # m inflation of fruit obstacles
 obstacles: [static, stem, fruit]
-obstacle_representation: sphere
+obstacle_representation: ellipsoid
 standoff: 0.07           # m pre-grasp distance along -approach (finger tips 15 mm past the TCP + 25 mm fruit radius + 30 mm)
 lift_back: 0.04          # m detach pull along -approach
 lift_up: 0.02            # m and upwards

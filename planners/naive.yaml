@@ -10,7 +10,7 @@ motion_resolution: 0.002 # m: no robot point moves more than this between checke
 margin: 0.002            # m kept from every modelled obstacle
 clearance: 0.005         # m inflation of fruit obstacles
 obstacles: [static, stem]  # the baseline ignores neighbouring fruit
-obstacle_representation: sphere
+obstacle_representation: ellipsoid
 standoff: 0.07           # m pre-grasp distance along -approach (finger tips 15 mm past the TCP + 25 mm fruit radius + 30 mm)
 lift_back: 0.04          # m detach pull along -approach
 lift_up: 0.02            # m and upwards

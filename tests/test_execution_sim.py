@@ -1,37 +1,14 @@
 """The PyBullet backend on the greenhouse scene: a planned pick, gripping, obstacle hits."""
 
-from types import SimpleNamespace
-
 import numpy as np
 import pytest
 
 from uncle_exec.errors import UserError
 from uncle_exec.execution.contacts import summarize
+from uncle_exec.execution.demo import centroid_grasp, plan_centroid_pick
 from uncle_exec.execution.pybullet_backend import PyBulletBackend
-from uncle_exec.geometry import ObstacleSpec, invert_pose, make_pose, transform_points
+from uncle_exec.geometry import invert_pose
 from uncle_exec.planning.trajectory import parameterize_segments, time_parameterize
-
-
-def fruit_centroid(world, fid):
-    f = world.fruits[fid]
-    return transform_points(world.fruit_pose(fid), f.shape.centroid()[None])[0]
-
-
-def fruit_specs(world):
-    return [
-        ObstacleSpec(f"fruit_{f.fruit_id}", "fruit", "sphere", np.array([f.shape.bounding_radius()]),
-                     make_pose(fruit_centroid(world, f.fruit_id)), fruit_id=f.fruit_id)
-        for f in world.fruits
-    ]
-
-
-def centroid_grasp(world, fid, pitch=0.3):
-    """A centroid grasp approaching along +x tilted ``pitch`` rad downwards, jaws horizontal."""
-    z = np.array([np.cos(pitch), 0.0, -np.sin(pitch)])
-    x = np.array([0.0, 1.0, 0.0])
-    G = np.eye(4)
-    G[:3, 0], G[:3, 1], G[:3, 2], G[:3, 3] = x, np.cross(z, x), z, fruit_centroid(world, fid)
-    return SimpleNamespace(pose=G, width=2 * world.fruits[fid].shape.max_radius)
 
 
 @pytest.fixture(scope="module")
@@ -45,14 +22,10 @@ def world():
 
 @pytest.fixture(scope="module")
 def pick(world):
-    from uncle_exec.planning.pick import PlanningScene, PickPlan, plan_pick
+    from uncle_exec.planning.pick import PickPlan
 
-    scene = PlanningScene(world.robot, world.T_world_base, world.static_obstacle_specs() + fruit_specs(world),
-                          world.arm.get_q())
-    grasp = centroid_grasp(world, 0)
-    plan = plan_pick(scene, 0, grasp, "fruit_aware")
-    if not isinstance(plan, PickPlan):
-        pytest.skip(f"the planner found no pick for this scene: {plan}")
+    plan, grasp = plan_centroid_pick(world, 0)
+    assert isinstance(plan, PickPlan), f"the planner found no pick of fruit 0 in greenhouse/seed 0: {plan}"
     return plan, grasp
 
 

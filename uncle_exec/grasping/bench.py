@@ -18,8 +18,31 @@ PAPER_ORIGINAL_S = 230.0
 STAGES = ("completion", "normals", "generation", "filters", "epsilon", "selection")
 
 
+def exact_check(decision, params, max_grasps: int = 8, max_checks: int = 10) -> list[float]:  # noqa: ANN001
+    """Relative error (exact − lower) / exact of the bracketed ε against the exact hull, on the clouds whose
+    retained set is small enough (≤ ``max_grasps`` grasps) for an exact qhull."""
+    from .evaluate import grasp_quality
+    from .normals import neighbour_indices, normals_from_neighbours
+
+    arts = decision.artifacts
+    out: list[float] = []
+    if arts is None or arts.completions is None:
+        return out
+    nbr = neighbour_indices(arts.completions.mean(axis=0), params.normal_neighbours)
+    for kk, gs in enumerate(arts.retained):
+        if not 0 < len(gs) <= max_grasps or len(out) >= max_checks:
+            continue
+        pts = arts.completions[kk]
+        nrm = normals_from_neighbours(pts[None], nbr)[0]
+        exact = grasp_quality(gs, pts, nrm, params.model_copy(update={"eps_exact": True}))
+        fast = grasp_quality(gs, pts, nrm, params)
+        if exact.eps > 0:
+            out.append((exact.eps - fast.eps) / exact.eps)
+    return out
+
+
 def run_bench(repeats: int = 10, k: int = 20, m: int = 200, completion: str = "oracle", seed: int = 0,
-              show_progress: bool = True) -> dict:
+              show_progress: bool = True, check_exact: bool = True, eps_max_iter: int | None = None) -> dict:
     """Time ``repeats`` UNCLE-Grasp decisions on procedurally sampled fruit (one new fruit per repeat).
 
     ``completion``: "oracle" (noisy copies of the true surface, 1.5 mm; times the decision layer alone) or
@@ -31,6 +54,8 @@ def run_bench(repeats: int = 10, k: int = 20, m: int = 200, completion: str = "o
     from .params import DecisionParams
 
     params = DecisionParams(k=k, m=m)
+    if eps_max_iter is not None:
+        params = params.model_copy(update={"eps_max_iter": eps_max_iter})
     rng = np.random.default_rng(seed)
     frontal = np.array([1.0, 0.0, 0.0])
     net = None
@@ -38,7 +63,7 @@ def run_bench(repeats: int = 10, k: int = 20, m: int = 200, completion: str = "o
         from .completion import CompletionModel
 
         net = CompletionModel.load()
-    totals, shares, gaps, attempts, retained = [], {s: [] for s in STAGES}, [], 0, []
+    totals, shares, gaps, attempts, retained, errors = [], {s: [] for s in STAGES}, [], 0, [], []
     # one warm-up decision (imports, caches) outside the timing
     cases = []
     for _ in range(repeats + 1):
@@ -48,10 +73,12 @@ def run_bench(repeats: int = 10, k: int = 20, m: int = 200, completion: str = "o
     for i, (surface, obs) in enumerate(progress(cases, "bench decide", enabled=show_progress)):
         model = net if net is not None else ShapeCompletion(surface, sigma=0.0015)
         t0 = time.perf_counter()
-        d = decide(obs, "uncle-grasp", model, np.random.default_rng(seed + i), 0.0, params)
+        d = decide(obs, "uncle-grasp", model, np.random.default_rng(seed + i), 0.0, params, keep_artifacts=check_exact)
         wall = time.perf_counter() - t0
         if i == 0:
             continue
+        if check_exact:
+            errors.extend(exact_check(d, params))
         totals.append(wall)
         for s in STAGES:
             shares[s].append(d.timings.get(s, 0.0) / max(wall, 1e-12))
@@ -65,6 +92,7 @@ def run_bench(repeats: int = 10, k: int = 20, m: int = 200, completion: str = "o
     med = float(np.median(totals))
     return {
         "repeats": repeats,
+        "eps_max_iter": params.eps_max_iter,
         "K": k,
         "M": m,
         "completion": completion,
@@ -73,6 +101,9 @@ def run_bench(repeats: int = 10, k: int = 20, m: int = 200, completion: str = "o
         "stage_share": {s: float(np.median(v)) for s, v in shares.items()},
         "eps_bracket_gap_median": float(np.median(gaps)) if gaps else float("nan"),
         "eps_bracket_gap_p90": float(np.percentile(gaps, 90)) if gaps else float("nan"),
+        "eps_lower_rel_error_vs_exact_median": float(np.median(errors)) if errors else float("nan"),
+        "eps_lower_rel_error_vs_exact_max": float(np.max(errors)) if errors else float("nan"),
+        "eps_exact_checks": len(errors),
         "retained_fraction": float(np.mean(retained)),
         "attempt_rate": attempts / repeats,
         "paper_optimised_s": PAPER_OPTIMISED_S,
@@ -89,6 +120,8 @@ def register_bench(bench_sub: argparse._SubParsersAction) -> None:
     b.add_argument("--m", type=int, default=200)
     b.add_argument("--completion", choices=("oracle", "model"), default="oracle")
     b.add_argument("--seed", type=int, default=0)
+    b.add_argument("--eps-iter", type=int, default=None, help="active-set hulls per ε (default: DecisionParams)")
+    b.add_argument("--no-exact-check", action="store_true", help="skip comparing ε with exact hulls on small sets")
     b.add_argument("--json", action="store_true")
     b.set_defaults(func=_cmd)
     try:
@@ -100,12 +133,15 @@ def register_bench(bench_sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd(args: argparse.Namespace) -> int:
-    r = run_bench(args.repeats, args.k, args.m, args.completion, args.seed, show_progress=not args.json)
+    r = run_bench(args.repeats, args.k, args.m, args.completion, args.seed, show_progress=not args.json,
+                  check_exact=not args.no_exact_check, eps_max_iter=args.eps_iter)
     rows = [
         ("median latency (s)", r["median_s"]),
         ("p90 latency (s)", r["p90_s"]),
         *[(f"share: {s}", f"{100 * v:.1f} %") for s, v in r["stage_share"].items()],
         ("ε bracket gap (upper−lower)/upper, median / p90", f"{r['eps_bracket_gap_median']:.3f} / {r['eps_bracket_gap_p90']:.3f}"),
+        ("ε lower bound vs exact hull: rel. error median / max (n)",
+         f"{r['eps_lower_rel_error_vs_exact_median']:.3f} / {r['eps_lower_rel_error_vs_exact_max']:.3f} ({r['eps_exact_checks']})"),
         ("retained fraction of candidates", r["retained_fraction"]),
         ("attempt rate", r["attempt_rate"]),
         ("paper, optimised (s)", PAPER_OPTIMISED_S),

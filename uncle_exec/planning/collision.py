@@ -26,7 +26,7 @@ import numpy as np
 from ..geometry import ObstacleSpec
 from ..robot import RobotModel
 from .kinematics import BatchKinematics, SphereModel, displacement_weights
-from .obstacles import DistanceBound, coal_shape, validate_spec
+from .obstacles import DistanceBound, ObstacleSet, coal_shape, validate_spec
 
 log = logging.getLogger(__name__)
 
@@ -172,6 +172,8 @@ class CollisionWorld:
         self.names = [o.spec.name for o in self.obstacles]
         self.obs_centres = np.array([o.T_base_obs[:3, 3] for o in self.obstacles]).reshape(-1, 3)
         self.obs_radii = np.array([o.bound.bound_radius for o in self.obstacles])
+        self.obs_set = ObstacleSet([o.spec for o in self.obstacles],
+                                   np.array([o.T_base_obs for o in self.obstacles]).reshape(-1, 4, 4))
         self._req = coal.CollisionRequest()
         self._req.security_margin = self.eff_margin
         self._coal = coal
@@ -235,6 +237,11 @@ class CollisionWorld:
         ns, ls, ms = np.nonzero(cand)
         if len(ns) == 0:
             return hit
+        # level 1b: the link bounding sphere against the obstacle's distance bound
+        keep = self.obs_set.pair_bounds(L[ns, ls], ms) < Lr[ls] + self.eff_margin
+        ns, ls, ms = ns[keep], ls[keep], ms[keep]
+        if len(ns) == 0:
+            return hit
         # level 2: the link's covering spheres vs the obstacle's distance bound
         S = len(geo.spheres.radius)
         sph = np.full((len(ns), geo.joint_sph.shape[1]), -1, dtype=int)
@@ -254,17 +261,16 @@ class CollisionWorld:
         if held:
             C = np.concatenate([C, tcp[:, None]], axis=1)
             R = np.append(R, ctx.attached_radius)
-        flag = np.zeros(len(ns), dtype=bool)
-        for m in np.unique(ms):
-            sel = np.nonzero(ms == m)[0]
-            flag[sel] = self.obstacles[m].bound(C[ns[sel], ss[sel]]) < R[ss[sel]] + self.eff_margin
+        flag = self.obs_set.pair_bounds(C[ns, ss], ms) < R[ss] + self.eff_margin
         if not flag.any():
             return hit
         ns, ms, ss = ns[flag], ms[flag], ss[flag]
         gs = np.where(ss < S, geo.spheres.geom[np.minimum(ss, S - 1)], -1)
         # level 3: coal on unique (state, primitive, obstacle) triples
         coal = self._coal
-        for k, gi, m in np.unique(np.stack([ns, gs, ms], axis=1), axis=0):
+        G, M = len(geo.names) + 1, len(self.obstacles)
+        keys = np.unique((ns * G + (gs + 1)) * M + ms)
+        for k, gi, m in zip(keys // (G * M), (keys // M) % G - 1, keys % M):
             if hit[k]:
                 continue
             if stats is not None:
@@ -318,16 +324,17 @@ class CollisionWorld:
         out = [] if self.robot.limits.contains(q) else ["joint_limits"]
         frames = self.kin.joint_frames(q[None])
         full, centres, radii = self.obstacles, self.obs_centres, self.obs_radii
-        names, cache = self.names, self._ignore_cache
+        names, cache, oset = self.names, self._ignore_cache, self.obs_set
         try:
             for m, ob in enumerate(full):
                 self.obstacles, self.names, self._ignore_cache = [ob], [ob.spec.name], {}
                 self.obs_centres, self.obs_radii = centres[m : m + 1], radii[m : m + 1]
+                self.obs_set = ObstacleSet([ob.spec], ob.T_base_obs[None])
                 if self._obstacle_hits(frames, ctx, None, np.array([True]))[0]:
                     out.append(ob.spec.name)
         finally:
             self.obstacles, self.obs_centres, self.obs_radii = full, centres, radii
-            self.names, self._ignore_cache = names, cache
+            self.names, self._ignore_cache, self.obs_set = names, cache, oset
         if self._self_hits(q[None], frames, np.array([True]), None)[0]:
             out.append("self")
         return out

@@ -73,13 +73,24 @@ def plan_joint_path(world: CollisionWorld, q_start: np.ndarray, q_goal: np.ndarr
     return JointPlanResult(path, reason, planner, time.perf_counter() - t0, detail)
 
 
+_SEEDED: list[int] = []
+
+
+def _seed_once(ou, seed: int) -> None:
+    """OMPL's generator can be seeded once per process, before any sampling; later planners draw their
+    seeds from it, so a fresh process running the same queries in the same order plans the same paths."""
+    if not _SEEDED:
+        ou.RNG.setSeed(int(seed) + 1)
+        _SEEDED.append(int(seed))
+
+
 def _ompl(world, q_start, q_goal, ctx, planner, budget, simplify_time, range_, seed, stats):
     from ompl import base as ob
     from ompl import geometric as og
     from ompl import util as ou
 
     ou.setLogLevel(ou.LogLevel.LOG_ERROR)
-    ou.RNG.setSeed(int(seed) + 1)
+    _seed_once(ou, seed)
     lim = world.robot.limits
     space = ob.RealVectorStateSpace(6)
     bounds = ob.RealVectorBounds(6)

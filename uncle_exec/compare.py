@@ -1,0 +1,133 @@
+"""``uncle-exec compare fruit-aware``: the paper's table "Effect of fruit-aware planning", and its 2 × 2.
+
+Protocol (paper: 0 % occlusion, centroid grasping): every arm harvests the same scenes (same scenario
+and seed). The grasp is centred on the target cloud's centroid, approaching along the frontal
+direction with the jaws horizontal. Arms = cloud source × planner profile:
+
+- ``partial + naive``         the paper's baseline: partial clouds, neighbours not modelled;
+- ``completed + fruit_aware`` the paper's fruit-aware setting: completed clouds, neighbours as obstacles;
+- ``partial + fruit_aware`` and ``completed + naive`` separate the two factors the paper could not.
+
+Rates: success over attempts and obstacle-hit rate over attempts, with Wilson 95 % intervals.
+Trials are written one line each to ``compare.jsonl`` (atomic rewrite), and ``--resume`` skips done ones.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+from .console import emit, progress
+from .errors import UserError
+
+PAPER = {"naive": {"success": 0.723, "hit": 0.433}, "fruit_aware": {"success": 0.896, "hit": 0.140}}
+ARMS: tuple[tuple[str, str], ...] = (("partial", "naive"), ("completed", "fruit_aware"),
+                                      ("partial", "fruit_aware"), ("completed", "naive"))
+METHOD_FOR_SOURCE = {"partial": "centroid-partial", "completed": "centroid-completed"}
+DEFAULT_SCENARIOS = ("greenhouse", "dense_cluster")
+
+
+def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """Wilson score interval for k successes in n trials (NaN, NaN when n = 0)."""
+    if n == 0:
+        return float("nan"), float("nan")
+    p = k / n
+    den = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / den
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    return centre - half, centre + half
+
+
+@dataclass
+class ArmTotals:
+    source: str
+    profile: str
+    fruit: int = 0
+    attempts: int = 0
+    successes: int = 0
+    hit_attempts: int = 0
+
+    def row(self) -> dict:
+        s_lo, s_hi = wilson(self.successes, self.attempts)
+        h_lo, h_hi = wilson(self.hit_attempts, self.attempts)
+        return {"clouds": self.source, "profile": self.profile, "fruit": self.fruit, "attempts": self.attempts,
+                "success": self.successes / self.attempts if self.attempts else float("nan"),
+                "success_ci95": [s_lo, s_hi],
+                "hit_rate": self.hit_attempts / self.attempts if self.attempts else float("nan"),
+                "hit_ci95": [h_lo, h_hi]}
+
+
+def run_trial(scenario: str, seed: int, source: str, profile: str) -> dict:
+    """One arm on one scene: a full harvest (one pass, α = 0); returns the per-trial record."""
+    from .harvest import HarvestSettings, run_harvest
+
+    settings = HarvestSettings(method=METHOD_FOR_SOURCE[source], profile=profile, alpha=0.0, max_passes=1)
+    res = run_harvest(scenario, settings, seed=seed, neighbour_clouds=source)
+    s = res.summary
+    return {"scenario": scenario, "seed": seed, "clouds": source, "profile": profile, "n_fruit": s.n_fruit,
+            "n_attempted": s.n_attempted, "n_success": s.n_success, "n_hit_attempts": s.n_obstacle_hit_attempts,
+            "outcomes": [[r.fruit_id, r.outcome, r.obstacle_hits, r.reason] for r in res.records],
+            "robot_time_s": s.robot_time_s, "wall_time_s": s.wall_time_s}
+
+
+def aggregate(records: list[dict]) -> list[dict]:
+    totals = {(src, prof): ArmTotals(src, prof) for src, prof in ARMS}
+    for r in records:
+        t = totals.get((r["clouds"], r["profile"]))
+        if t is None or "error" in r:
+            continue
+        t.fruit += r["n_fruit"]
+        t.attempts += r["n_attempted"]
+        t.successes += r["n_success"]
+        t.hit_attempts += r["n_hit_attempts"]
+    return [t.row() for t in totals.values()]
+
+
+def register_compare(sub) -> None:
+    p = sub.add_parser("compare", help="comparisons: `compare fruit-aware` reproduces the paper's fruit-aware planning table")
+    p.add_argument("which", choices=("fruit-aware",))
+    p.add_argument("--trials", type=int, default=10, help="scenes per scenario (each arm harvests every scene)")
+    p.add_argument("--scenarios", nargs="+", default=list(DEFAULT_SCENARIOS), help="clustered scenarios to use")
+    p.add_argument("--seed", type=int, default=1000, help="first scene seed")
+    p.add_argument("--out", type=Path, default=Path("results/compare-fruit-aware"))
+    p.add_argument("--resume", action="store_true", help="keep finished trials of --out and run the rest")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_compare)
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    from .results_io import write_jsonl
+
+    if args.trials < 1:
+        raise UserError("--trials must be at least 1")
+    log_path = args.out / "compare.jsonl"
+    done: list[dict] = []
+    if args.resume and log_path.is_file():
+        done = [json.loads(line) for line in log_path.read_text().splitlines() if line.strip()]
+    have = {(r["scenario"], r["seed"], r["clouds"], r["profile"]) for r in done}
+    jobs = [(sc, args.seed + i, src, prof) for sc in args.scenarios for i in range(args.trials) for src, prof in ARMS]
+    todo = [j for j in jobs if j not in have]
+    for sc, seed, src, prof in progress(todo, "compare fruit-aware", enabled=not args.json):
+        try:
+            rec = run_trial(sc, seed, src, prof)
+        except Exception as exc:  # one broken trial must not lose the others
+            rec = {"scenario": sc, "seed": seed, "clouds": src, "profile": prof, "error": f"{type(exc).__name__}: {exc}"}
+        done.append(rec)
+        write_jsonl(log_path, done)
+    rows = aggregate(done)
+    result = {"protocol": {"scenarios": args.scenarios, "trials_per_scenario": args.trials, "first_seed": args.seed,
+                           "grasp": "centroid", "alpha": 0.0}, "arms": rows, "paper": PAPER,
+              "errors": [r for r in done if "error" in r]}
+    table = []
+    for r in rows:
+        paper = PAPER.get(r["profile"]) if (r["clouds"], r["profile"]) in ARMS[:2] else None
+        table.append([f'{r["clouds"]} + {r["profile"]}', r["attempts"],
+                      f'{r["success"]:.3f} [{r["success_ci95"][0]:.3f}, {r["success_ci95"][1]:.3f}]',
+                      f'{r["hit_rate"]:.3f} [{r["hit_ci95"][0]:.3f}, {r["hit_ci95"][1]:.3f}]',
+                      f'{paper["success"]:.3f} / {paper["hit"]:.3f}' if paper else "-"])
+    emit(result, args.json, "Effect of fruit-aware planning (centroid grasping, 0 % occlusion; 95 % Wilson intervals)",
+         ["arm", "attempts", "success over attempts", "obstacle-hit rate", "paper success / hit"], table)
+    return 0

@@ -1,0 +1,102 @@
+"""``uncle-exec harvest`` (the main job) and ``uncle-exec compare fruit-aware``."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+from pathlib import Path
+
+from .console import emit, err, print_table
+from .errors import UserError
+
+log = logging.getLogger(__name__)
+
+
+def register(sub) -> None:
+    p = sub.add_parser("harvest", help="harvest a scenario's fruit (simulated): per-fruit table, summary, results folder")
+    p.add_argument("scenario", help="scenario file or shipped name (greenhouse, dense_cluster, …)")
+    p.add_argument("--method", default="uncle-grasp", help="grasp strategy (uncle-grasp, centroid-completed, …)")
+    p.add_argument("--profile", default="fruit_aware", help="planner profile (fruit_aware, naive, or a YAML path)")
+    p.add_argument("--seed", type=int, default=None, help="override the scenario seed")
+    p.add_argument("--alpha", type=float, default=None, help="synthetic leaf occlusion level 0 … 0.4 (default: scenario)")
+    p.add_argument("--passes", type=int, default=2, help="passes over the fruit (abstained fruit are revisited)")
+    p.add_argument("--detector", choices=("sim", "color"), default="sim", help="instance masks: simulator or colour")
+    p.add_argument("--neighbours", choices=("completed", "partial", "truth"), default="completed",
+                   help="clouds the planner's neighbour-fruit obstacles are built from")
+    p.add_argument("--out", type=Path, default=None, help="results folder (default results/<scenario>-<method>-<seed>)")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.set_defaults(func=cmd_harvest)
+
+    from .compare import register_compare
+
+    register_compare(sub)
+
+
+def records_table(result) -> tuple[list[str], list[list]]:
+    cols = ["pass", "fruit", "outcome", "U_global", "eps mean", "eps std", "z_α", "LCB", "plan s", "hits", "robot s",
+            "reason"]
+    rows = []
+    for r in result.records:
+        d = r.decision
+        rows.append([r.pass_index, r.fruit_id, r.outcome, d.get("U_global"), d.get("eps_mean"), d.get("eps_std"),
+                     d.get("z_alpha"), d.get("lcb"), r.plan.get("seconds"), ",".join(map(str, r.obstacle_hits)) or "-",
+                     r.robot_time_s or None, r.reason[:60]])
+    return cols, rows
+
+
+def summary_rows(s) -> list[list]:
+    return [["fruit", s.n_fruit], ["attempted", s.n_attempted], ["harvested", s.n_success],
+            ["success rate", s.success_rate], ["attempt rate", s.attempt_rate],
+            ["success over attempts", s.success_over_attempts], ["obstacle-hit rate", s.obstacle_hit_rate],
+            ["robot time s", s.robot_time_s], ["cycle time per harvested fruit s", s.cycle_time_per_harvest_s],
+            ["wall time s", s.wall_time_s]]
+
+
+def cmd_harvest(args: argparse.Namespace) -> int:
+    from .harvest import HarvestSettings, run_harvest
+    from .harvest_figures import harvest_picture, snapshot
+    from .results_io import write_json, write_jsonl
+    from .world import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    if args.passes < 1:
+        raise UserError("--passes must be at least 1")
+    alpha = scenario.occlusion.alpha if args.alpha is None else float(args.alpha)
+    if not 0.0 <= alpha <= 0.4:
+        raise UserError(f"--alpha must be within 0 … 0.4, got {alpha}")
+    from .grasping.strategies import resolve_strategy
+    from .planning.profile import load_profile
+
+    method = resolve_strategy(args.method).name
+    load_profile(args.profile)  # fail early on a bad profile
+    settings = HarvestSettings(method=method, profile=args.profile, alpha=alpha, max_passes=args.passes,
+                               detector=args.detector)
+    seed = scenario.seed if args.seed is None else args.seed
+    name = Path(args.scenario).stem
+    out = args.out or Path("results") / f"{name}-{method}-{seed}"
+    shots: list = []
+
+    n_fruit = scenario.fruit.count
+    with err.status(f"harvesting {name} (seed {seed}, {n_fruit} fruit, {method}, {args.profile})") as status:
+        def on_record(rec) -> None:
+            status.update(f"harvesting {name}: fruit {rec.fruit_id} done ({rec.outcome})")
+            err.print(f"  fruit {rec.fruit_id} (pass {rec.pass_index}): {rec.outcome} — {rec.reason}")
+
+        result = run_harvest(scenario, settings, seed=seed, neighbour_clouds=args.neighbours,
+                             on_record=on_record, world_hook=lambda w: shots.append(snapshot(w)))
+    write_jsonl(out / "harvest.jsonl", result.records)
+    write_json(out / "summary.json", {"config": result.config, "summary": result.summary})
+    picture = harvest_picture(shots[0], shots[-1], result, out / "harvest.png",
+                              f"{name} seed {seed}: {method} + {args.profile}")
+    if args.json:
+        emit({"config": result.config, "summary": result.summary, "records": result.records,
+              "files": {"log": out / "harvest.jsonl", "summary": out / "summary.json", "picture": picture}},
+             True, "", [], [])
+        return 0
+    cols, rows = records_table(result)
+    print_table(f"harvest {name} seed {seed}: {method} + {args.profile}", cols, rows)
+    print_table("summary", ["metric", "value"], summary_rows(result.summary))
+    stage = sorted(result.summary.stage_seconds.items(), key=lambda kv: -kv[1])
+    print_table("wall time by stage (s)", ["stage", "seconds"], [[k, v] for k, v in stage if "." not in k])
+    err.print(f"wrote {out}/harvest.jsonl, summary.json, harvest.png")
+    return 0
