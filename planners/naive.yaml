@@ -16,7 +16,9 @@ lift_back: 0.04          # m detach pull along -approach
 lift_up: 0.02            # m and upwards
 retreat: 0.08            # m further back after the lift
 cartesian_step: 0.005    # m between IK waypoints on straight Cartesian moves
-pregrasp_opening: 0.015  # m: jaw opened to grasp width + this for the approach
+pregrasp_opening: 0.010  # m: jaw opened to grasp width + this for the approach
+approach_rolls: [0.35, -0.35, 0.7, -0.7]  # rad about the approach axis, tried when the given grasp is blocked
+max_jaw_vertical: 0.5    # |jaw axis . z| limit for rolled grasps (theta_vert)
 seed: 0
 ik:
   restarts: 8

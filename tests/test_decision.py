@@ -137,8 +137,12 @@ def test_bad_input_abstains_with_reason_never_raises(fruit, method):
         assert expect[key] in d.reason, (key, d.reason)
 
 
-def test_completion_failure_abstains(fruit):
-    _, obs = fruit
+def test_completion_failure_and_bad_alpha_abstain(fruit):
+    surface, obs = fruit
+    d = decide(obs, "uncle-grasp", ShapeCompletion(surface), np.random.default_rng(0), float("nan"), FAST)
+    assert not d.attempt and "alpha" in d.reason
+    est = decide(obs, "uncle-grasp", ShapeCompletion(surface, sigma=0.001), np.random.default_rng(0), None, FAST)
+    assert est.alpha == pytest.approx(alpha_from_occlusion(1.0 - obs.visible_fraction))
     for method in ("uncle-grasp", "sampler-completed"):
         d = decide(obs, method, FailingModel(), np.random.default_rng(0), 0.0, FAST)
         assert not d.attempt and "completion failed" in d.reason
@@ -179,3 +183,22 @@ def test_uncle_grasp_with_the_shipped_completion_model(fruit):
         assert d.eps_k.shape == (8,) and d.attempt == (d.lcb > 0)
     det = decide(obs, "sampler-geom-completed", model, np.random.default_rng(0), 0.1, DecisionParams(m=100))
     assert det.n_candidates > 0
+
+
+def test_decide_runs_through_the_real_completion_class_untrained(fruit):
+    """Interface check with the project's CompletionModel (random, untrained weights: numbers are not judged)."""
+    torch = pytest.importorskip("torch")
+    from uncle_exec.grasping.completion import CompletionModel
+    from uncle_exec.grasping.completion_net import CompletionNet, NetConfig
+
+    torch.manual_seed(0)
+    torch.set_num_threads(1)
+    model = CompletionModel(CompletionNet(NetConfig()))
+    _, obs = fruit
+    for method in ("uncle-grasp", "sampler-geom-completed", "centroid-completed"):
+        d = decide(obs, method, model, np.random.default_rng(0), 0.2, DecisionParams(k=4, m=60))
+        assert d.method == method and isinstance(d.reason, str) and d.reason
+        assert d.attempt == (d.grasp is not None)
+        if method == "uncle-grasp":
+            assert np.isfinite(d.U_global) and d.U_global > 0
+            assert "U_global" in d.reason or d.eps_k.shape == (4,)

@@ -125,3 +125,27 @@ def test_too_few_and_empty_sets():
     assert r.eps == 0.0 and "need >= 7" in r.reason
     nan = np.full((10, 6), np.nan)
     assert epsilon_bracket(nan).reason == "non-finite wrenches"
+
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 10_000), n=st.integers(8, 40), shift=st.floats(-0.6, 0.6))
+def test_bracket_always_contains_exact(seed, n, shift):
+    rng = np.random.default_rng(seed)
+    w = rng.normal(size=(n, 6)) + shift  # origin inside or outside depending on the shift
+    ex = epsilon_exact(w).eps
+    b = epsilon_bracket(w)
+    assert b.eps <= ex + 1e-9 and ex <= b.upper + 1e-9
+
+
+def test_eps_scales_and_is_rotation_invariant():
+    rng = np.random.default_rng(4)
+    w = rng.normal(size=(30, 6))
+    q, _ = np.linalg.qr(rng.normal(size=(6, 6)))
+    e = epsilon_exact(w).eps
+    assert e > 0
+    assert epsilon_exact(2.5 * w).eps == pytest.approx(2.5 * e, rel=1e-9)
+    assert epsilon_exact(w @ q.T).eps == pytest.approx(e, rel=1e-9)

@@ -57,26 +57,37 @@ def test_tracks_a_planned_pick_and_grips(world, pick):
 
 
 def test_neighbour_contact_is_an_obstacle_hit_with_its_fruit_id():
+    import pybullet as p
+
     from uncle_exec.planning.ik import solve_ik
     from uncle_exec.world.scene import World
 
     w = World.build("greenhouse", seed=0)
     try:
         b = PyBulletBackend(w, target_fruit_id=0)
-        # drive a finger straight through fruit 1 (a neighbour of the target): the jaw centre goes
-        # half an opening beside the fruit's centroid
-        G = centroid_grasp(w, 1, pitch=0.6).pose
+        # a finger pad centred on fruit 1 (a neighbour of the target): start 6 cm short of it along
+        # the approach axis and push straight through it
+        G = centroid_grasp(w, 1, pitch=0.3).pose
         G[:3, 3] -= G[:3, 0] * w.robot.gripper_max_width / 2
-        T_base = invert_pose(w.T_world_base) @ G
-        ik = solve_ik(w.robot, T_base, w.arm.get_q(), np.random.default_rng(0))
-        assert ik.ok, ik.detail
-        tr = time_parameterize(np.array([w.arm.get_q(), ik.q]), w.robot.limits, b.dt, scale=0.5)
-        rep = b.execute(tr, "transit")
+        rng = np.random.default_rng(0)
+        Tb = invert_pose(w.T_world_base)
+        qs = []
+        for back in (0.06, -0.02):
+            T = G.copy()
+            T[:3, 3] -= back * G[:3, 2]
+            ik = solve_ik(w.robot, Tb @ T, qs[-1] if qs else w.arm.get_q(), rng)
+            assert ik.ok, ik.detail
+            qs.append(ik.q)
+        w.arm.set_q(qs[0])
+        p.performCollisionDetection(physicsClientId=w.client)
+        assert not p.getContactPoints(bodyA=w.arm.body_id, bodyB=w.fruits[1].body_id, physicsClientId=w.client)
+        tr = time_parameterize(np.array(qs), w.robot.limits, b.dt, scale=0.3)
+        rep = b.execute(tr, "approach")
         hits = [e for e in rep.events if e.kind == "obstacle_hit"]
-        assert 1 in {e.fruit_id for e in hits}
-        assert all(e.fruit_id != 0 and e.phase == "transit" and e.force >= 0 for e in hits)
+        assert 1 in {e.fruit_id for e in hits}, rep.events
+        assert all(e.fruit_id != 0 and e.phase == "approach" and e.force >= 0 for e in hits)
         first = next(e for e in hits if e.fruit_id == 1)
-        assert first.body == "fruit:1" and first.link  # which robot link touched it
+        assert first.body == "fruit:1" and first.link.startswith("finger")  # which robot link touched it
         assert summarize(b.events())["obstacle_hit"] == len([e for e in b.events() if e.kind == "obstacle_hit"])
     finally:
         w.close()
@@ -92,3 +103,25 @@ def test_bad_streams_are_refused_in_sim(world):
         b.execute(time_parameterize(np.array([q, q + 0.1]), world.robot.limits, 0.002))
     with pytest.raises(UserError):
         b.gripper(float("nan"))
+
+
+def test_execute_pick_blends_dense_segments():
+    from uncle_exec.execution.pick_runner import execute_pick
+    from uncle_exec.planning.pick import PickPlan
+    from uncle_exec.planning.trajectory import parameterize_segments
+    from uncle_exec.world.scene import World
+
+    w = World.build("greenhouse", seed=0)
+    try:
+        plan, _ = plan_centroid_pick(w, 0)
+        assert isinstance(plan, PickPlan)
+        b = PyBulletBackend(w, target_fruit_id=0)
+        res = execute_pick(b, plan, w.robot.limits, grip_force=8.0)
+        assert res.ok, res.reason
+        assert [r.phase for r in res.reports] == [s.name for s in plan.segments]
+        assert all(r.max_error <= 0.02 for r in res.reports)
+        assert res.grip is not None and res.grip.contact
+        phase_total = sum(tr.duration for _, tr in parameterize_segments(plan.segments, w.robot.limits, b.dt))
+        assert res.motion_s < phase_total - 1.0  # blending the dense Cartesian segments saves time
+    finally:
+        w.close()

@@ -163,3 +163,27 @@ def test_centroid_grasp_horizontal_jaws_frontal_approach():
     assert abs(g.closing[0, 2]) < 1e-12
     assert np.allclose(g.centers[0], pts.mean(axis=0))
     assert g.widths[0] == pytest.approx(0.04, abs=2e-3)
+
+
+def test_partial_view_normals_face_the_camera():
+    pts = sphere(3000)
+    f = np.array([1.0, 0, 0])
+    vis = pts[pts @ f < 0]
+    n = estimate_normals(vis, view_dir=f)
+    assert np.all(n @ f <= 0)
+    assert np.mean(np.einsum("ij,ij->i", n, vis / 0.02)) > 0.95  # and agree with the true outward normals
+
+
+def test_one_sided_view_gets_surface_normal_grasps():
+    pts = sphere(3000)
+    f = np.array([1.0, 0, 0])
+    vis = pts[pts @ f < -0.004]  # camera-facing cap, no antipodal pairs
+    n = estimate_normals(vis, view_dir=f)
+    g = AntipodalSampler().generate(vis, n, 100, np.random.default_rng(0))
+    assert len(g) == 100
+    fill = g.scores < 0.5
+    assert fill.mean() > 0.9
+    assert np.all(np.linalg.norm(g.centers[fill], axis=1) < 0.02)  # jaw centres inside the fruit
+    assert np.mean(g.approach[fill] @ f) > 0.5  # approaching from the camera side
+    only = AntipodalSampler(surface_normal=False).generate(vis, n, 100, np.random.default_rng(0))
+    assert len(only) == int((~fill).sum()) and np.all(only.scores >= 0.89)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import sys
 
 import numpy as np
 import pytest
@@ -183,7 +182,6 @@ def test_missing_pyrealsense2_gives_install_instructions():
     assert msg.startswith(REALSENSE_HELP)
 
 
-@pytest.mark.skipif("pyrealsense2" in sys.modules, reason="pyrealsense2 is installed")
 def test_realsense_without_the_package_is_a_user_error():
     try:
         import pyrealsense2  # noqa: F401
@@ -191,4 +189,49 @@ def test_realsense_without_the_package_is_a_user_error():
         with pytest.raises(UserError, match="pip install"):
             open_source("realsense")
     else:  # pragma: no cover - machines with the camera package
+        pytest.skip("pyrealsense2 is installed")
+
+
+def _cli(argv):
+    import argparse
+
+    from uncle_exec.perception.capture_cli import register
+
+    parser = argparse.ArgumentParser()
+    register(parser.add_subparsers())
+    args = parser.parse_args(argv)
+    return args.func(args)
+
+
+def test_capture_command_records_a_replayable_sim_session(tmp_path, capsys):
+    out = tmp_path / "cap"
+    assert _cli(["capture", "--source", "sim:greenhouse", "--frames", "2", "--jitter", "0.1", "--out", str(out), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary == {"out": str(out), "frames": 2, "source": "sim:greenhouse", "seed": 0}
+    src = RecordedSource(out)
+    recs = list(src)
+    assert len(recs) == 2 and src.metadata["scenario"] == "greenhouse"
+    from uncle_exec.robot import RobotModel
+
+    robot = RobotModel.load()
+    np.testing.assert_allclose(recs[0].extras["q"], robot.q_ready)
+    assert 0 < np.abs(recs[1].extras["q"] - robot.q_ready).max() <= 0.1 + 1e-12
+    np.testing.assert_allclose(recs[1].extras["T_base_tcp"], robot.fk(recs[1].extras["q"]), atol=1e-12)
+    assert (recs[0].frame.seg >= 0).any()  # simulator ids are kept for the sim detector
+    with pytest.raises(UserError, match="already holds a recording"):
+        _cli(["capture", "--source", "sim:greenhouse", "--out", str(out)])
+    with pytest.raises(UserError, match="live source"):
+        _cli(["capture", "--source", f"recorded:{out}", "--out", str(tmp_path / "x")])
+    with pytest.raises(UserError, match="--frames"):
+        _cli(["capture", "--source", "sim:greenhouse", "--frames", "0", "--out", str(tmp_path / "y")])
+
+
+def test_capture_from_a_missing_realsense_is_a_clear_error(tmp_path):
+    try:
+        import pyrealsense2  # noqa: F401
+    except ImportError:
+        with pytest.raises(UserError, match="pyrealsense2"):
+            _cli(["capture", "--source", "realsense", "--out", str(tmp_path / "rs")])
+        assert not (tmp_path / "rs").exists()
+    else:  # pragma: no cover
         pytest.skip("pyrealsense2 is installed")

@@ -81,8 +81,9 @@ def test_phase_sync_edge_is_straight_per_sample():
     s = (tr.q - q0) @ d / (d @ d)
     np.testing.assert_allclose(tr.q, q0 + np.outer(s, d), atol=1e-12)
     assert np.all(np.diff(s) >= -1e-15) and s[0] == 0 and abs(s[-1] - 1) < 1e-15
-    # the slowest joint (largest |Δq|) reaches the velocity limit on this long move
-    assert np.max(np.abs(tr.qd)) == pytest.approx(LIM.velocity[0], rel=1e-6)
+    # the joint with the largest |Δq| cruises at (just under: the duration is rounded up to whole
+    # cycles) its velocity limit on this long move
+    assert LIM.velocity[5] * 0.99 <= np.max(np.abs(tr.qd[:, 5])) <= LIM.velocity[5]
 
 
 def test_dense_collinear_path_does_not_crawl():
@@ -184,3 +185,21 @@ def test_single_point_and_robot_model_limits():
     assert len(tr) == 1 and np.array_equal(tr.q[0], q)
     tr = time_parameterize(np.array([q, q + 0.1]), lim, 0.002)
     assert_within_limits(tr, lim)
+
+
+@settings(max_examples=20, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.sampled_from([0.002, 1 / 240]))
+def test_blended_random_paths_stay_in_limits_and_tube(seed, dt):
+    from uncle_exec.planning.trajectory import polyline_tube
+
+    rng = np.random.default_rng(seed)
+    step = rng.normal(0, 0.2, 6)
+    wp = [rng.uniform(LIM.lower + 0.2, LIM.upper - 0.2)]
+    for _ in range(int(rng.integers(2, 10))):
+        wp.append(np.clip(wp[-1] + step + rng.normal(0, 0.05, 6), LIM.lower, LIM.upper))
+    wp = np.array(wp)
+    tr = time_parameterize(wp, LIM, dt, mode="blended", validity=polyline_tube(wp, 0.01))
+    assert_within_limits(tr, LIM)
+    assert np.array_equal(tr.q[0], wp[0]) and np.array_equal(tr.q[-1], wp[-1])
+    assert on_polyline_distance(tr.q, wp).max() <= 0.01
+    assert tr.duration <= time_parameterize(wp, LIM, dt).duration + 1e-9

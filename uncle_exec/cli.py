@@ -17,10 +17,12 @@ from .errors import UserError
 COMMAND_MODULES = (
     "uncle_exec.world.cli",
     "uncle_exec.perception.cli",
+    "uncle_exec.perception.capture_cli",
     "uncle_exec.grasping.cli",
     "uncle_exec.planning.cli",
     "uncle_exec.execution.cli",
     "uncle_exec.harvest_cli",
+    "uncle_exec.sweep_cli",
     "uncle_exec.bench",
 )
 

@@ -191,7 +191,8 @@ def expand_trials(spec: ExperimentSpec) -> list[TrialSpec]:
 def load_experiment(path_or_name: str | Path) -> ExperimentSpec:
     """Read an experiment file by path or shipped name (``paper_sim``, ``sweep_small``).
 
-    Relative ``scenario`` paths are taken relative to the experiment file when that file exists.
+    ``scenario`` is kept as written when it resolves from the working folder or names a shipped scenario;
+    otherwise it is taken relative to the experiment file.
 
     Raises:
         ConfigError: missing file, unknown key, bad value, unknown method, unknown scenario.
@@ -199,9 +200,11 @@ def load_experiment(path_or_name: str | Path) -> ExperimentSpec:
     path = resolve_data_file(path_or_name, "scenarios")
     spec = load_yaml(path, ExperimentSpec)
     scen = Path(spec.scenario)
-    if not scen.is_absolute() and (path.parent / scen).is_file():
+    if resolve_data_file(spec.scenario, "scenarios").is_file():
+        pass  # a shipped name or a path valid from here: kept as written, so records do not name this machine
+    elif not scen.is_absolute() and (path.parent / scen).is_file():
         spec.scenario = str((path.parent / scen).resolve())
-    elif not resolve_data_file(spec.scenario, "scenarios").is_file():
+    else:
         raise ConfigError(f"{path}: key 'scenario': scenario {spec.scenario!r} not found")
     return spec
 

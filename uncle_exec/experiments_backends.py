@@ -81,6 +81,12 @@ def _worker_main(conn: Connection, fn_path: str, max_tasks: int) -> None:
     import logging as _logging
 
     _logging.basicConfig(level=_logging.WARNING)
+    try:  # import the trial function's module before the first trial: its clock excludes the import
+        from .experiments import import_trial_fn
+
+        import_trial_fn(fn_path)
+    except Exception:  # noqa: BLE001 - execute_trial reports the same failure per trial
+        pass
     done = 0
     while max_tasks <= 0 or done < max_tasks:
         try:
@@ -90,9 +96,10 @@ def _worker_main(conn: Connection, fn_path: str, max_tasks: int) -> None:
         if msg is None:
             return
         task_id, trial = msg
-        payload = execute_trial(trial, fn_path)
         try:
-            conn.send((task_id, payload))
+            conn.send(("start", task_id))
+            payload = execute_trial(trial, fn_path)
+            conn.send(("done", task_id, payload))
         except (BrokenPipeError, OSError):
             return
         done += 1
@@ -111,8 +118,9 @@ class _Worker:
 
 class LocalBackend:
     """``workers`` long-lived processes (``spawn`` start method by default), each recycled after
-    ``tasks_per_worker`` trials (1 = a fresh process per trial); a trial past ``timeout_s`` has its
-    worker killed and is reported as ``timeout``; a worker that dies mid-trial is reported ``crashed``.
+    ``tasks_per_worker`` trials (1 = a fresh process per trial); a trial past ``timeout_s`` (counted
+    from when the worker starts it, so process start-up and imports are excluded) has its worker killed
+    and is reported as ``timeout``; a worker that dies mid-trial is reported ``crashed``.
     """
 
     name = "local"
@@ -123,6 +131,7 @@ class LocalBackend:
             raise UserError(f"--workers must be at least 1 (got {workers})")
         self.fn_path, self.capacity, self.timeout_s = fn_path, int(workers), float(timeout_s)
         self.tasks_per_worker = int(tasks_per_worker)
+        self.startup_s = 120.0  # extra allowance for a fresh worker to start and import the trial function
         self._ctx = mp.get_context(start_method)
         self._workers: list[_Worker] = []
 
@@ -147,6 +156,7 @@ class LocalBackend:
         w = idle[0] if idle else self._spawn()
         w.conn.send((task_id, trial))
         w.task_id, w.started, w.started_unix = task_id, time.perf_counter(), time.time()
+        w.extra["running"] = False
 
     def wait(self, timeout_s: float) -> list[tuple[str, dict[str, Any]]]:
         busy = [w for w in self._workers if w.task_id is not None]
@@ -159,11 +169,16 @@ class LocalBackend:
             task_id, timing = w.task_id, {"worker": w.proc.pid, "started_unix": w.started_unix,
                                           "wall_s": now - w.started}
             payload = None
-            if w.conn.poll():
-                try:
-                    _, payload = w.conn.recv()
-                except (EOFError, OSError):
-                    payload = None
+            try:
+                while payload is None and w.conn.poll():
+                    msg = w.conn.recv()
+                    if msg[0] == "start":  # the trial's clock starts now (process start-up excluded)
+                        w.started, w.started_unix, w.extra["running"] = time.perf_counter(), time.time(), True
+                    else:
+                        payload = msg[2]
+            except (EOFError, OSError):
+                payload = None
+            limit = self.timeout_s if w.extra.get("running") else self.timeout_s + self.startup_s
             if payload is not None:
                 w.task_id, w.n_done = None, w.n_done + 1
                 if self.tasks_per_worker > 0 and w.n_done >= self.tasks_per_worker:
@@ -173,7 +188,7 @@ class LocalBackend:
                 code = w.proc.exitcode
                 self._retire(w, kill=False)
                 done.append((task_id, failure_payload("crashed", f"worker process died (exit code {code})", **timing)))
-            elif now - w.started > self.timeout_s:
+            elif now - w.started > limit:
                 self._retire(w, kill=True)
                 done.append((task_id, failure_payload("timeout", f"trial exceeded the {self.timeout_s:g} s limit", **timing)))
         return done

@@ -45,10 +45,15 @@ class ResultStore:
 
     def append(self, record: dict[str, Any]) -> None:
         line = json.dumps(to_jsonable(record), sort_keys=True, allow_nan=False) + "\n"
-        with open(self.path, "a", encoding="utf-8") as fh:
+        with open(self.path, "a+b") as fh:
             fcntl.flock(fh, fcntl.LOCK_EX)
             try:
-                fh.write(line)
+                fh.seek(0, os.SEEK_END)
+                if fh.tell() > 0:
+                    fh.seek(-1, os.SEEK_END)
+                    if fh.read(1) != b"\n":  # a torn line left by a killed run: start afresh after it
+                        line = "\n" + line
+                fh.write(line.encode("utf-8"))
                 fh.flush()
                 os.fsync(fh.fileno())
             finally:
@@ -141,11 +146,23 @@ def prepare_out(spec: ExperimentSpec, out: str | Path | None, resume: bool, fn_p
     return store
 
 
+def count_pending(spec: ExperimentSpec, out: str | Path | None, resume: bool) -> int:
+    """Trials a run would execute (all, or those not yet ``ok`` in ``out`` when resuming)."""
+    if not resume:
+        return spec.n_trials
+    store = ResultStore(Path(out) if out else Path("results") / spec.name)
+    done = {k for k, r in store.latest().items() if r.get("status") == "ok"}
+    return sum(1 for t in expand_trials(spec) if t.key not in done)
+
+
 def run_sweep(spec: ExperimentSpec, out: str | Path | None = None, trial_fn: str | TrialFn | None = None,
               backend: str = "local", workers: int = 1, resume: bool = False, address: str | None = None,
               tasks_per_worker: int = 8, stats: SweepStats | None = None,
               poll_s: float = 0.2) -> Iterator[dict[str, Any]]:
     """Run ``spec``'s trials, yielding each final record as it is written.
+
+    The checks (trial function importable, output folder usable, backend available) run at the call;
+    the trials run as the returned iterator is consumed.
 
     Args:
         spec: the experiment; out: output folder; trial_fn: ``module:function`` or an importable function
@@ -158,6 +175,12 @@ def run_sweep(spec: ExperimentSpec, out: str | Path | None = None, trial_fn: str
     continues from them.
     """
     fn_path, _ = resolve_trial_fn(trial_fn if trial_fn is not None else spec.trial_fn)
+    if backend not in ("local", "ray"):
+        raise UserError(f"unknown backend {backend!r}; choose local or ray")
+    if workers < 1:
+        raise UserError(f"--workers must be at least 1 (got {workers})")
+    if address and backend != "ray":
+        raise UserError("--address only applies to --backend ray")
     store = prepare_out(spec, out, resume, fn_path)
     trials = expand_trials(spec)
     st = stats if stats is not None else SweepStats(spec.name, backend, workers, len(trials))
@@ -165,10 +188,15 @@ def run_sweep(spec: ExperimentSpec, out: str | Path | None = None, trial_fn: str
     done = {k for k, r in store.latest().items() if r.get("status") == "ok"} if resume else set()
     todo = deque((t, 1, []) for t in trials if t.key not in done)
     st.n_skipped = len(trials) - len(todo)
-    if not todo:
+    runner = _make_backend(backend, fn_path, workers, spec.timeout_s, address, tasks_per_worker) if todo else None
+    return _drive(spec, store, runner, todo, st, poll_s)
+
+
+def _drive(spec: ExperimentSpec, store: ResultStore, runner: Any, todo: deque, st: SweepStats,
+           poll_s: float) -> Iterator[dict[str, Any]]:
+    if runner is None:
         return
     by_key = {t.key: t for t, _, _ in todo}
-    runner = _make_backend(backend, fn_path, workers, spec.timeout_s, address, tasks_per_worker)
     inflight: dict[str, tuple[int, list[dict[str, Any]]]] = {}
     t0 = time.perf_counter()
     try:

@@ -5,9 +5,9 @@
 
   Palm frame "gripper_palm": origin at the flange face, z = approach (along link06's x axis),
   x = jaw-closing axis (along link06's y axis), y = z cross x.
-  Fingers: two prismatic joints, each travelling 0 .. 0.035 m outwards from the centre line
+  Fingers: two prismatic joints, each travelling 0 .. 0.030 m outwards from the centre line
   (finger_left on the -x side, finger_right on the +x side, like the grasp contacts' left/right)
-  (jaw width = 2 * joint value, 0 .. 0.070 m; stroke 70 mm). Closing force is limited by the joint
+  (jaw width = 2 * joint value, 0 .. 0.060 m; stroke 60 mm, for 25-50 mm wide fruit). Closing force is limited by the joint
   effort (10 N per finger, the grip force of the parallel jaw).
   Finger pads: 8 mm thick (x), 20 mm wide (y), 65 mm long (z), starting 30 mm in front of the flange.
   TCP "tcp": jaw centre = the contact centre of the finger pads, 80 mm in front of the flange and 15 mm
@@ -34,18 +34,18 @@
   <link name="gripper_palm">
     <visual>
       <origin rpy="0 0 0" xyz="0 0 0.015"/>
-      <geometry><box size="0.100 0.050 0.030"/></geometry>
+      <geometry><box size="0.080 0.040 0.030"/></geometry>
       <material name="gripper_grey"/>
     </visual>
     <collision>
       <origin rpy="0 0 0" xyz="0 0 0.015"/>
-      <geometry><box size="0.100 0.050 0.030"/></geometry>
+      <geometry><box size="0.080 0.040 0.030"/></geometry>
     </collision>
     <inertial>
       <origin rpy="0 0 0" xyz="0 0 0.015"/>
-      <mass value="0.30"/>
-      <!-- solid box 0.100 x 0.050 x 0.030 m, 0.30 kg: I = m (b^2 + c^2) / 12 -->
-      <inertia ixx="8.5e-05" ixy="0" ixz="0" iyy="2.725e-04" iyz="0" izz="3.125e-04"/>
+      <mass value="0.25"/>
+      <!-- solid box 0.080 x 0.040 x 0.030 m, 0.25 kg: I = m (b^2 + c^2) / 12 -->
+      <inertia ixx="5.208e-05" ixy="0" ixz="0" iyy="1.521e-04" iyz="0" izz="1.667e-04"/>
     </inertial>
   </link>
 
@@ -55,7 +55,7 @@
     <child link="finger_left"/>
     <axis xyz="-1 0 0"/>
     <dynamics damping="0.5" friction="0.0"/>
-    <limit effort="10.0" lower="0.0" upper="0.035" velocity="0.1"/>
+    <limit effort="10.0" lower="0.0" upper="0.030" velocity="0.1"/>
   </joint>
 
   <link name="finger_left">
@@ -81,7 +81,7 @@
     <child link="finger_right"/>
     <axis xyz="1 0 0"/>
     <dynamics damping="0.5" friction="0.0"/>
-    <limit effort="10.0" lower="0.0" upper="0.035" velocity="0.1"/>
+    <limit effort="10.0" lower="0.0" upper="0.030" velocity="0.1"/>
   </joint>
 
   <link name="finger_right">

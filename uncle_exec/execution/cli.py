@@ -10,6 +10,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import logging
 from pathlib import Path
@@ -38,13 +39,26 @@ def register(sub) -> None:
 
     t = sub.add_parser("time-parameterize", help="joint path (n×6 JSON list or .npy) → jerk-limited trajectory JSON")
     t.add_argument("path", type=Path, metavar="PATH")
-    t.add_argument("--dt", type=float, default=0.002, help="control period [s] (0.002 Z1, 1/240 sim)")
+    t.add_argument("--dt", type=_seconds, default=0.002, help="control period [s]: 0.002 (Z1) or 1/240 (sim)")
     t.add_argument("--scale", type=float, default=1.0, help="slow-down factor in (0, 1]")
     t.add_argument("--mode", choices=("phase", "blended"), default="phase")
     t.add_argument("--tube", type=float, default=1e-3, help="blended: allowed deviation from the path [rad]")
     t.add_argument("-o", "--output", type=Path, required=True, metavar="TRAJ.json")
     t.add_argument("--json", action="store_true", help="print the result as JSON")
     t.set_defaults(func=run_time_parameterize)
+
+
+def _seconds(text: str) -> float:
+    """A period in seconds, as a number or a fraction such as ``1/240``."""
+    from fractions import Fraction
+
+    try:
+        v = float(Fraction(text.strip()))
+    except (ValueError, ZeroDivisionError):
+        raise argparse.ArgumentTypeError(f"not a number of seconds: {text!r}") from None
+    if v <= 0:
+        raise argparse.ArgumentTypeError(f"must be positive: {text!r}")
+    return v
 
 
 def _load_traj(path: Path) -> JointTrajectory:

@@ -21,7 +21,7 @@ import numpy as np
 
 from ..errors import UserError
 from ..planning.trajectory import JointTrajectory
-from .contacts import DAMAGE_FORCE, ContactMonitor
+from .contacts import DAMAGE_FORCE, FORCE_WINDOW, ContactMonitor
 from .safety import Mode, SafetyAbort, SafetyConfig, SafetyLayer
 from .types import ArmBackend, ArmState, ContactEvent, ExecutionReport, GripperResult
 
@@ -220,8 +220,12 @@ class PyBulletBackend(ArmBackend):
         contact = g.any
         if closing and g.both:
             self.monitor.holding = True
-            # hold the jaws where they stopped with the requested force (a squeeze, not a crush)
+            # hold the jaws where they stopped with the requested force (a squeeze, not a crush),
+            # and report the force once the arrival impulse has left the averaging window
             self._finger_target = 0.0
+            for _ in range(2 * max(1, int(round(FORCE_WINDOW / self.dt)))):
+                self._drive(self._q_cmd, np.zeros(6))
+                self._step()
         gf = self.monitor.grip_filtered
         return GripperResult(self.arm.finger_width(), contact, float(gf.left + gf.right), reason)
 

@@ -63,6 +63,7 @@ def run_bench(repeats: int = 10, k: int = 20, m: int = 200, completion: str = "o
         from .completion import CompletionModel
 
         net = CompletionModel.load()
+    cpus: list[float] = []
     totals, shares, gaps, attempts, retained, errors = [], {s: [] for s in STAGES}, [], 0, [], []
     # one warm-up decision (imports, caches) outside the timing
     cases = []
@@ -73,10 +74,13 @@ def run_bench(repeats: int = 10, k: int = 20, m: int = 200, completion: str = "o
     for i, (surface, obs) in enumerate(progress(cases, "bench decide", enabled=show_progress)):
         model = net if net is not None else ShapeCompletion(surface, sigma=0.0015)
         t0 = time.perf_counter()
+        c0 = time.process_time()
         d = decide(obs, "uncle-grasp", model, np.random.default_rng(seed + i), 0.0, params, keep_artifacts=check_exact)
         wall = time.perf_counter() - t0
+        cpu = time.process_time() - c0
         if i == 0:
             continue
+        cpus.append(cpu)
         if check_exact:
             errors.extend(exact_check(d, params))
         totals.append(wall)
@@ -98,6 +102,8 @@ def run_bench(repeats: int = 10, k: int = 20, m: int = 200, completion: str = "o
         "completion": completion,
         "median_s": med,
         "p90_s": float(np.percentile(totals, 90)),
+        "median_cpu_s": float(np.median(cpus)),
+        "load_average_1min": _load(),
         "stage_share": {s: float(np.median(v)) for s, v in shares.items()},
         "eps_bracket_gap_median": float(np.median(gaps)) if gaps else float("nan"),
         "eps_bracket_gap_p90": float(np.percentile(gaps, 90)) if gaps else float("nan"),
@@ -111,6 +117,15 @@ def run_bench(repeats: int = 10, k: int = 20, m: int = 200, completion: str = "o
         "speedup_vs_optimised": PAPER_OPTIMISED_S / med,
         "speedup_vs_original": PAPER_ORIGINAL_S / med,
     }
+
+
+def _load() -> float:
+    try:
+        import os
+
+        return float(os.getloadavg()[0])
+    except (OSError, AttributeError):
+        return float("nan")
 
 
 def register_bench(bench_sub: argparse._SubParsersAction) -> None:
@@ -138,6 +153,8 @@ def _cmd(args: argparse.Namespace) -> int:
     rows = [
         ("median latency (s)", r["median_s"]),
         ("p90 latency (s)", r["p90_s"]),
+        ("median CPU time of the process (s)", r["median_cpu_s"]),
+        ("machine load average (1 min) at the end", r["load_average_1min"]),
         *[(f"share: {s}", f"{100 * v:.1f} %") for s, v in r["stage_share"].items()],
         ("ε bracket gap (upper−lower)/upper, median / p90", f"{r['eps_bracket_gap_median']:.3f} / {r['eps_bracket_gap_p90']:.3f}"),
         ("ε lower bound vs exact hull: rel. error median / max (n)",

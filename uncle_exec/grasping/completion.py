@@ -235,13 +235,16 @@ class CompletionModel:
         if dropout and rng is None:
             raise ValueError("MC-dropout completion needs an rng (numpy Generator) for its dropout masks")
         xn, centre, R = normalise(pts, view_dir)
-        x = torch.from_numpy(resample_fixed(xn).astype(np.float32))[None]
+        xr = resample_fixed(xn)
+        ids = np.unique(xr, axis=0, return_inverse=True)[1].reshape(1, -1)  # distinct-point ids
+        x = torch.from_numpy(xr.astype(np.float32))[None]
         gen = None
         if dropout:
             gen = torch.Generator().manual_seed(int(rng.integers(0, 2**63 - 1)))
         with torch.inference_mode():
-            g = self.net.encode(x)  # the encoder has no dropout: once for all K samples
-            _, fine = self.net.decode(g.expand(k, -1), dropout=dropout, generator=gen)
+            f = self.net.features(x)  # deterministic per-point features: once for all K samples
+            g = self.net.pool(f.expand(k, -1, -1), torch.from_numpy(ids).expand(k, -1), dropout=dropout, generator=gen)
+            _, fine = self.net.decode(g, dropout=dropout, generator=gen)
         samples = denormalise(fine.numpy().astype(np.float64), centre, R)
         mean = samples.mean(axis=0)
         if k > 1:

@@ -6,10 +6,11 @@ offsets per seed (N = 2048 by default). The output index n is fixed by the decod
 so point n corresponds across MC-dropout samples.
 
 Encoder (PointNet, two stages as in PCN): shared MLP 3→64→128, max-pool, concatenate the pooled
-feature to every point, shared MLP →256→``feat``, max-pool → global feature (B, ``feat``). It has no
-dropout, so for K MC samples of one cloud it runs once.
+feature to every point, shared MLP →256→``feat``, max-pool → global feature (B, ``feat``). The per-point
+features are deterministic (computed once for K MC samples of one cloud); MC dropout acts at the final
+pool (point dropout over distinct input points, p) and on the global feature (feature dropout, p).
 
-Decoder: dropout(p) on the global feature, FC →512 → dropout → 512 → dropout → 3·M coarse points;
+Decoder: dropout(p) on the global feature, FC →512 → 512 → 3·M coarse points;
 then folding: every coarse point gets G fixed 2-D grid offsets, and a shared MLP on
 [global feature, grid, coarse point] predicts a residual. Dropout is applied by
 :meth:`CompletionNet.decode` in ``train()`` mode or whenever ``dropout=True`` is passed (MC sampling),
@@ -71,12 +72,44 @@ class CompletionNet(nn.Module):
         )
         self.register_buffer("grid_xy", torch.stack([gx.reshape(-1), gy.reshape(-1)], dim=0), persistent=False)
 
-    def encode(self, x: torch.Tensor) -> torch.Tensor:
-        """(B, P, 3) normalised partial → (B, feat) global feature (deterministic)."""
+    def features(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, P, 3) normalised partial → per-point features (B, feat, P) (deterministic)."""
         f = self.mlp1(x.transpose(1, 2))  # (B,128,P)
         g = f.max(dim=2).values  # (B,128)
         h = torch.relu(self.mlp2_point(f) + self.mlp2_global(g)[:, :, None])
-        return self.mlp2_out(h).max(dim=2).values
+        return self.mlp2_out(h)
+
+    def pool(
+        self,
+        feats: torch.Tensor,
+        ids: torch.Tensor | None = None,
+        dropout: bool | None = None,
+        generator: torch.Generator | None = None,
+    ) -> torch.Tensor:
+        """Max-pool per-point features (B, C, P) → (B, C), with point dropout when active.
+
+        Point dropout removes each *distinct* input point with probability ``cfg.dropout`` before the
+        pool (``ids`` (B, P) int64 gives the distinct-point id of every row, so copies made by
+        resampling are dropped together; at least one point always stays). The fewer distinct points
+        a view has, the more the pooled feature varies between masks.
+        """
+        active = self.training if dropout is None else bool(dropout)
+        p = self.cfg.dropout
+        if not active or p <= 0:
+            return feats.max(dim=2).values
+        b, _, n = feats.shape
+        if ids is None:
+            ids = torch.arange(n, device=feats.device).expand(b, -1)
+        n_ids = int(ids.max()) + 1
+        keep_id = torch.rand((b, n_ids), generator=generator, device=feats.device) >= p
+        keep = torch.gather(keep_id, 1, ids)
+        keep[~keep.any(dim=1)] = True
+        return feats.masked_fill(~keep[:, None, :], float("-inf")).max(dim=2).values
+
+    def encode(self, x: torch.Tensor, ids: torch.Tensor | None = None, dropout: bool | None = None,
+               generator: torch.Generator | None = None) -> torch.Tensor:
+        """(B, P, 3) normalised partial → (B, feat) global feature."""
+        return self.pool(self.features(x), ids, dropout, generator)
 
     def _drop(self, x: torch.Tensor, active: bool, generator: torch.Generator | None) -> torch.Tensor:
         """Inverted dropout with rate ``cfg.dropout``; masks drawn from ``generator`` (or torch's global RNG)."""
@@ -98,8 +131,8 @@ class CompletionNet(nn.Module):
         b = g.shape[0]
         m, gsz = self.cfg.n_coarse, self.cfg.grid
         h = torch.relu(self.fc1(self._drop(g, active, generator)))
-        h = torch.relu(self.fc2(self._drop(h, active, generator)))
-        coarse = self.fc3(self._drop(h, active, generator)).view(b, m, 3)
+        h = torch.relu(self.fc2(h))
+        coarse = self.fc3(h).view(b, m, 3)
         seeds = coarse.repeat_interleave(gsz, dim=1)  # (B, M·G, 3): seed m for points m·G … m·G+G-1
         grid = self.grid_xy.t().repeat(m, 1)  # (M·G, 2)
         local = torch.cat([grid.expand(b, -1, -1), seeds], dim=2).transpose(1, 2)  # (B,5,N)
@@ -107,8 +140,8 @@ class CompletionNet(nn.Module):
         fine = seeds + self.fold_out(h).transpose(1, 2)
         return coarse, fine
 
-    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        return self.decode(self.encode(x))
+    def forward(self, x: torch.Tensor, ids: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.decode(self.encode(x, ids))
 
 
 def nearest_indices(a: torch.Tensor, b: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

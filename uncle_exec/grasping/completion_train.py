@@ -3,7 +3,9 @@
 Data: :func:`~uncle_exec.grasping.completion_data.cached_split` pairs (seed 1748 as in the paper),
 normalised exactly as at inference (:func:`~uncle_exec.grasping.completion.normalise`, with the true
 viewing direction jittered by ``view_jitter_deg``). Loss: Chamfer-L1 of the coarse and of the fine
-output against the ground-truth surface (a random ``loss_points`` subset per step). Adam, step decay
+output against the ground-truth surface (a random ``loss_points`` subset per step), plus
+``centroid_weight`` × the distance between the fine output's mean and the ground truth's (Chamfer
+alone lets points crowd on one side, which biases the completed centroid by several mm). Adam, step decay
 of the learning rate (×``lr_decay`` every ``decay_every`` steps), dropout active throughout.
 
 Checkpoints (model, optimiser, step, RNG states) are written to ``out_dir/checkpoint.pt`` every
@@ -41,6 +43,7 @@ class TrainConfig(StrictModel):
     decay_every: int = 250
     loss_points: int = 1024
     view_jitter_deg: float = 8.0
+    centroid_weight: float = 1.0
     leaf_scale_range: tuple[float, float] = (0.25, 1.25)
     checkpoint_every: int = 100
     val_every: int = 250
@@ -59,9 +62,11 @@ class TrainResult:
     history: list[dict] = field(default_factory=list)
 
 
-def normalised_arrays(batch: PairBatch, jitter_deg: float, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """(x (B,P,3), y (B,N,3)) float32: partial and ground truth in the model's normalised frame."""
-    xs, ys = [], []
+def normalised_arrays(
+    batch: PairBatch, jitter_deg: float, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(x (B,P,3), y (B,N,3) float32, ids (B,P) int64): normalised partial, ground truth, distinct-point ids."""
+    xs, ys, ids = [], [], []
     for p, g, v in zip(batch.partial, batch.gt, batch.view_dir):
         yaw = np.radians(jitter_deg) * rng.standard_normal()
         c, s = np.cos(yaw), np.sin(yaw)
@@ -69,7 +74,8 @@ def normalised_arrays(batch: PairBatch, jitter_deg: float, rng: np.random.Genera
         x, centre, R = normalise(p.astype(float), vj)
         xs.append(x)
         ys.append((g.astype(float) - centre) @ R.T / NORM_SCALE)
-    return np.stack(xs).astype(np.float32), np.stack(ys).astype(np.float32)
+        ids.append(np.unique(p, axis=0, return_inverse=True)[1].reshape(-1))
+    return np.stack(xs).astype(np.float32), np.stack(ys).astype(np.float32), np.stack(ids).astype(np.int64)
 
 
 def _view_config(cfg: TrainConfig) -> ViewConfig:
@@ -110,8 +116,8 @@ def train(cfg: TrainConfig, out_dir: Path, resume: bool = False, cache: Path | N
     t_data = time.perf_counter()
     train_b = cached_split("train", cfg.n_train, cfg.seed, vcfg, cache)
     val_b = cached_split("val", cfg.n_val, cfg.seed, vcfg, cache)
-    x_tr, y_tr = normalised_arrays(train_b, cfg.view_jitter_deg, np.random.default_rng([cfg.seed, 10]))
-    x_val, y_val = normalised_arrays(val_b, 0.0, np.random.default_rng([cfg.seed, 11]))
+    x_tr, y_tr, id_tr = normalised_arrays(train_b, cfg.view_jitter_deg, np.random.default_rng([cfg.seed, 10]))
+    x_val, y_val, _ = normalised_arrays(val_b, 0.0, np.random.default_rng([cfg.seed, 11]))
     log.info("data: %d train / %d val pairs in %.1f s", len(x_tr), len(x_val), time.perf_counter() - t_data)
 
     net = CompletionNet(NetConfig())
@@ -177,8 +183,10 @@ def train(cfg: TrainConfig, out_dir: Path, resume: bool = False, cache: Path | N
             y = torch.from_numpy(y_tr[idx])
             sub = torch.from_numpy(np.random.default_rng([cfg.seed, 30, step]).permutation(y.shape[1])[: cfg.loss_points])
             ys = y[:, sub]
-            coarse, fine = net(x)
+            coarse, fine = net(x, torch.from_numpy(id_tr[idx]))
             loss = chamfer_l1(coarse, ys).mean() + chamfer_l1(fine, ys).mean()
+            if cfg.centroid_weight > 0:  # keeps the output's point density even: its mean is the fruit's
+                loss = loss + cfg.centroid_weight * (fine.mean(dim=1) - y.mean(dim=1)).norm(dim=1).mean()
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()

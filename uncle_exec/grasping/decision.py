@@ -15,6 +15,7 @@ Rules as built:
 
 from __future__ import annotations
 
+import inspect
 import logging
 import time
 from typing import Any, Protocol
@@ -72,10 +73,18 @@ def _abstain(fid: int, method: str, reason: str, timings: dict[str, float], **kw
     return Decision(fruit_id=fid, method=method, attempt=False, reason=reason, timings=timings, **base)
 
 
-def _complete(model: CompletionModelLike, partial: np.ndarray, k: int, rng: np.random.Generator, dropout: bool):
-    """Run the completion model; returns (completion, '') or (None, reason)."""
+def _complete(model: CompletionModelLike, partial: np.ndarray, k: int, rng: np.random.Generator, dropout: bool,
+              view_dir: np.ndarray):
+    """Run the completion model (passing the camera direction when it takes ``view_dir``);
+    returns (completion, '') or (None, reason)."""
+    kw: dict[str, Any] = {}
     try:
-        c = model.complete(partial, k=k, rng=rng, dropout=dropout)
+        if "view_dir" in inspect.signature(model.complete).parameters:
+            kw["view_dir"] = view_dir
+    except (TypeError, ValueError):  # no introspectable signature
+        pass
+    try:
+        c = model.complete(partial, k=k, rng=rng, dropout=dropout, **kw)
     except (ValueError, RuntimeError) as exc:
         return None, f"completion failed: {exc}"
     s = np.asarray(getattr(c, "samples", None), dtype=float)
@@ -145,17 +154,19 @@ def decide(
     if alpha is None:
         vis = float(getattr(observation, "visible_fraction", 1.0))
         alpha = alpha_from_occlusion(1.0 - vis) if np.isfinite(vis) else 0.0
+    if not np.isfinite(float(alpha)):
+        return _abstain(fid, name, f"occlusion level alpha must be finite, got {alpha!r}", timings)
     arts = DecisionArtifacts(partial=partial) if keep_artifacts else None
 
     if strat.completion == "none":
-        res = evaluate_cloud(partial, frontal, gen, params, rng, strat.geometric)
+        res = evaluate_cloud(partial, frontal, gen, params, rng, strat.geometric, partial_view=True)
         return _single_cloud_decision(fid, name, res, None, alpha, timings, t_start, arts)
 
     if completion_model is None:
         return _abstain(fid, name, "this strategy needs a completion model", timings)
     t0 = time.perf_counter()
     k = params.k if strat.completion == "mc" else 1
-    comp, why = _complete(completion_model, partial, k, rng, dropout=strat.completion == "mc")
+    comp, why = _complete(completion_model, partial, k, rng, strat.completion == "mc", frontal)
     timings["completion"] = time.perf_counter() - t0
     if comp is None:
         return _abstain(fid, name, why, timings)

@@ -112,8 +112,8 @@ def epsilon_exact(wrenches: np.ndarray) -> EpsilonResult:
 
 def epsilon_bracket(
     wrenches: np.ndarray,
-    n_directions: int = 24,
-    max_iter: int = 3,
+    n_directions: int = 12,
+    max_iter: int = 5,
     tol: float = 1e-6,
     facets_per_iter: int = 8,
     extra_directions: np.ndarray | None = None,

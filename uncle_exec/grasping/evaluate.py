@@ -106,17 +106,19 @@ def evaluate_cloud(
     quality: bool = True,
     warm: np.ndarray | None = None,
     normals: np.ndarray | None = None,
+    partial_view: bool = False,
 ) -> CloudResult:
     """Generate M grasps on ``points`` (N, 3) world, filter them, and score the retained set.
 
     Filters in order (cheap first): approach, vertical, [local uncertainty when ``u`` (N,) is given], jaw
     clearance. ``geometric`` = False skips the three geometric ones. ``normals`` (N, 3): precomputed outward
-    normals (else estimated here from k nearest neighbours).
+    normals (else estimated here from k nearest neighbours; ``partial_view`` orients them towards the camera).
     """
     t = {}
     t0 = time.perf_counter()
     if normals is None:
-        normals = estimate_normals(points, params.normal_neighbours, cKDTree(points))
+        view = frontal if partial_view else None
+        normals = estimate_normals(points, params.normal_neighbours, cKDTree(points), view_dir=view)
     t1 = time.perf_counter()
     t["normals"] = t1 - t0
     cands = generator.generate(points, normals, params.m, rng)

@@ -6,10 +6,14 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 
-def estimate_normals(points: np.ndarray, k: int = 12, tree: cKDTree | None = None) -> np.ndarray:
+def estimate_normals(
+    points: np.ndarray, k: int = 12, tree: cKDTree | None = None, view_dir: np.ndarray | None = None
+) -> np.ndarray:
     """Unit normals of ``points`` (N, 3) [m]: smallest principal axis of each point's k-neighbourhood.
 
-    Each normal is flipped to point away from the cloud's centroid (fruit are close to star-shaped about it).
+    Each normal is flipped to point away from the cloud's centroid (fruit are close to star-shaped about it),
+    or, when ``view_dir`` (3,) (camera → fruit) is given, towards the camera (for a one-sided partial view,
+    whose centroid lies just behind the visible shell).
 
     Returns:
         (N, 3) unit normals, same frame as ``points``.
@@ -26,8 +30,10 @@ def estimate_normals(points: np.ndarray, k: int = 12, tree: cKDTree | None = Non
     cov = np.einsum("nki,nkj->nij", nb, nb)
     _, vecs = np.linalg.eigh(cov)  # ascending eigenvalues
     normals = vecs[:, :, 0]
-    out = pts - pts.mean(axis=0)
-    flip = np.einsum("ij,ij->i", normals, out) < 0
+    if view_dir is not None:
+        flip = normals @ np.asarray(view_dir, dtype=float) > 0
+    else:
+        flip = np.einsum("ij,ij->i", normals, pts - pts.mean(axis=0)) < 0
     normals[flip] *= -1.0
     return normals / np.linalg.norm(normals, axis=1, keepdims=True)
 

@@ -49,7 +49,8 @@ def synthetic_observation(surface: np.ndarray, frontal: np.ndarray, instance_id:
     """A ``FruitObservation`` of the side of ``surface`` (N, 3) world that faces a camera looking along ``frontal``.
 
     Points whose offset from the centroid has a negative component along ``frontal`` are visible; a random
-    ``keep_fraction`` of them is kept (a crude occlusion). ``visible_fraction`` = kept / N.
+    ``keep_fraction`` of them is kept (a crude occlusion). ``visible_fraction`` = kept / camera-facing points,
+    as perception defines it (share of the unoccluded view).
     """
     from ..perception.pipeline import FruitObservation
 
@@ -58,12 +59,13 @@ def synthetic_observation(surface: np.ndarray, frontal: np.ndarray, instance_id:
     f = f / np.linalg.norm(f)
     c = pts.mean(axis=0)
     vis = pts[(pts - c) @ f < 0]
+    n_facing = len(vis)
     if keep_fraction < 1.0:
         rng = rng or np.random.default_rng(0)
         vis = vis[rng.random(len(vis)) < keep_fraction]
     cen = vis.mean(axis=0) if len(vis) else np.full(3, np.nan)
     return FruitObservation(
         instance_id=int(instance_id), observed=len(vis) > 0, reason=None if len(vis) else "no visible points",
-        points_world=vis, points_cam=vis.copy(), centroid_world=cen, visible_fraction=len(vis) / max(len(pts), 1),
+        points_world=vis, points_cam=vis.copy(), centroid_world=cen, visible_fraction=len(vis) / max(n_facing, 1),
         frontal=f,
     )

@@ -78,8 +78,8 @@ class DecisionParams(StrictModel):
         "combined", description="combined: one wrench space of all retained grasps (paper); per_grasp_max: max of single-grasp ε"
     )
     eps_exact: bool = Field(False, description="exact qhull of the whole wrench set (slow; for checks)")
-    eps_directions: int = Field(24, ge=0, description="support directions seeding the active-set ε")
-    eps_max_iter: int = Field(3, ge=1, description="active-set refinements of ε per cloud")
+    eps_directions: int = Field(12, ge=0, description="quasi-random support directions (plus the 12 axis ones) seeding the active-set ε")
+    eps_max_iter: int = Field(5, ge=1, description="active-set refinements of ε per cloud")
     eps_tol: float = Field(1e-6, ge=0, description="stop when upper − lower bound <= eps_tol")
     # input sanity
     min_points: int = Field(30, ge=1, description="fewer observed points: abstain")

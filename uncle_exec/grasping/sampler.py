@@ -38,6 +38,16 @@ def frames_from_axes(x: np.ndarray, z: np.ndarray, origin: np.ndarray) -> np.nda
     return poses
 
 
+def concat(a: GraspSet, b: GraspSet) -> GraspSet:
+    """Grasps of ``a`` then ``b``."""
+    if len(a) == 0:
+        return b
+    if len(b) == 0:
+        return a
+    return GraspSet(np.concatenate([a.poses, b.poses]), np.concatenate([a.widths, b.widths]),
+                    np.concatenate([a.scores, b.scores]), np.concatenate([a.contacts, b.contacts]))
+
+
 def outer_dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """(S, T) dot products of rows of ``a`` (S, 3) and ``b`` (T, 3), elementwise (no BLAS threads)."""
     return a[:, 0:1] * b[None, :, 0] + a[:, 1:2] * b[None, :, 1] + a[:, 2:3] * b[None, :, 2]
@@ -61,7 +71,9 @@ class AntipodalSampler:
     ``min_width`` ≤ |b − a| ≤ ``max_width``. Score = mean of the two cosines (antipodality, 1 = perfect).
     The approach axis is drawn uniformly in the plane perpendicular to the closing axis (the sampler,
     like Contact-GraspNet, knows nothing of the camera). Vectorised over seeds; the far-contact search
-    runs against at most ``search_points`` randomly chosen cloud points.
+    runs against at most ``search_points`` randomly chosen cloud points. When fewer than M antipodal pairs
+    exist (a one-sided partial view has almost none), the rest are surface-normal grasps (see
+    :meth:`_surface_normal`) with scores below 0.5, so antipodal grasps always rank first.
     """
 
     def __init__(
@@ -73,6 +85,7 @@ class AntipodalSampler:
         seed_factor: int = 2,
         search_points: int = 512,
         max_rounds: int = 3,
+        surface_normal: bool = True,
     ) -> None:
         self.cos_cone = float(np.cos(np.arctan(mu)))
         self.min_width = float(min_width)
@@ -81,6 +94,7 @@ class AntipodalSampler:
         self.seed_factor = int(seed_factor)
         self.search_points = int(search_points)
         self.max_rounds = int(max_rounds)
+        self.surface_normal = bool(surface_normal)
 
     def generate(self, points: np.ndarray, normals: np.ndarray, m: int, rng: np.random.Generator) -> GraspSet:
         pts = np.asarray(points, dtype=float)
@@ -97,9 +111,42 @@ class AntipodalSampler:
             if found_total >= m:
                 break
         pa, pb, du, cos_a, cos_b, width = (np.concatenate([p[i] for p in parts])[:m] for i in range(6))
-        if pa.shape[0] == 0:
+        out = self._grasps(pa, pb, du, cos_a, cos_b, width, rng) if pa.shape[0] else GraspSet.empty()
+        if self.surface_normal and len(out) < m:
+            out = concat(out, self._surface_normal(pts, nrm, m - len(out), rng))
+        return out
+
+    def _surface_normal(self, pts: np.ndarray, nrm: np.ndarray, count: int, rng: np.random.Generator) -> GraspSet:
+        """Fill-in grasps where no antipodal partner exists (a one-sided partial view): approach along the
+        inward normal of a seed point, jaw centre one radius estimate r deep, closing axis random in the
+        tangent plane; contacts by stepping the jaws (c ± r x when the closing line meets no point).
+        Score = 0.5 · cos(approach, seed → centroid), below any antipodal grasp's."""
+        from .contacts import find_contacts
+
+        n = pts.shape[0]
+        if n < 3 or count <= 0:
             return GraspSet.empty()
-        return self._grasps(pa, pb, du, cos_a, cos_b, width, rng)
+        cen = pts.mean(axis=0)
+        q = pts - cen
+        _, _, vt = np.linalg.svd(q, full_matrices=False)
+        proj = q @ vt[1]
+        r = float(np.clip(0.5 * (np.percentile(proj, 98) - np.percentile(proj, 2)), self.min_width / 2, self.max_width / 2))
+        seeds = rng.integers(0, n, size=count)
+        a = -nrm[seeds]
+        e1, e2 = _perpendicular_basis(a)
+        phi = rng.uniform(0.0, 2.0 * np.pi, size=count)
+        x = np.cos(phi)[:, None] * e1 + np.sin(phi)[:, None] * e2
+        c = pts[seeds] + r * a
+        poses = frames_from_axes(x, a, c)
+        g = GraspSet(poses, np.full(count, 2 * r), np.zeros(count), np.zeros((count, 2, 3)))
+        contacts, ok = find_contacts(g, pts, self.line_radius)
+        synth = np.stack([c - r * x, c + r * x], axis=1)
+        contacts = np.where(ok[:, None, None], contacts, synth)
+        to_c = cen - pts[seeds]
+        to_c /= np.maximum(np.linalg.norm(to_c, axis=1, keepdims=True), 1e-12)
+        score = 0.5 * np.clip(np.einsum("ij,ij->i", a, to_c), 0.0, 1.0)
+        width = np.linalg.norm(contacts[:, 1] - contacts[:, 0], axis=1)
+        return GraspSet(poses, width, score, contacts)
 
     def _round(self, pts: np.ndarray, nrm: np.ndarray, n_seeds: int, rng: np.random.Generator):
         """One vectorised round: antipodal pairs found from ``n_seeds`` random seeds."""

@@ -26,7 +26,7 @@ import numpy as np
 from ..geometry import ObstacleSpec
 from ..robot import RobotModel
 from .kinematics import BatchKinematics, SphereModel, displacement_weights
-from .obstacles import DistanceBound, ObstacleSet, coal_shape, validate_spec
+from .obstacles import ObstacleSet, bounding_radius, coal_shape, validate_spec
 
 log = logging.getLogger(__name__)
 
@@ -59,13 +59,23 @@ class CheckStats:
     edges: int = 0
 
 
-@dataclass
 class _Obstacle:
-    spec: ObstacleSpec
-    T_base_obs: np.ndarray
-    bound: DistanceBound
-    shape: object
-    transform: object
+    """One obstacle in the base frame; its coal shape is built on first use (most never need it)."""
+
+    def __init__(self, spec: ObstacleSpec, T_base_obs: np.ndarray):
+        import coal
+
+        self.spec = spec
+        self.T_base_obs = T_base_obs
+        self.radius = bounding_radius(spec)
+        self.transform = coal.Transform3s(T_base_obs[:3, :3], T_base_obs[:3, 3])
+        self._shape = None
+
+    @property
+    def shape(self):
+        if self._shape is None:
+            self._shape = coal_shape(self.spec)
+        return self._shape
 
 
 class _RobotGeometry:
@@ -93,18 +103,19 @@ class _RobotGeometry:
         moving = spheres.joint > 0  # the fixed base link cannot move into anything
         self.spheres = spheres.subset(moving)
         self.weights = displacement_weights(robot, spheres)
-        # level 1: one bounding sphere per moving joint
-        joints = sorted(set(self.spheres.joint.tolist()))
-        cs, rs = [], []
-        kmax = max(int((self.spheres.joint == j).sum()) for j in joints)
-        self.joint_sph = -np.ones((len(joints), kmax), dtype=int)
-        for k, j in enumerate(joints):
-            idx = np.nonzero(self.spheres.joint == j)[0]
+        # level 1: one bounding sphere per moving primitive (link cylinder, palm, finger)
+        prims = sorted(set(self.spheres.geom.tolist()))
+        cs, rs, js = [], [], []
+        kmax = max(int((self.spheres.geom == g).sum()) for g in prims)
+        self.joint_sph = -np.ones((len(prims), kmax), dtype=int)
+        for k, g in enumerate(prims):
+            idx = np.nonzero(self.spheres.geom == g)[0]
             c = self.spheres.centre[idx].mean(axis=0)
             cs.append(c)
             rs.append(float((np.linalg.norm(self.spheres.centre[idx] - c, axis=1) + self.spheres.radius[idx]).max()))
+            js.append(int(self.spheres.joint[idx[0]]))
             self.joint_sph[k, : len(idx)] = idx
-        self.link_bounds = SphereModel(np.array(joints), np.array(cs), np.array(rs), -np.ones(len(joints), dtype=int))
+        self.link_bounds = SphereModel(np.array(js), np.array(cs), np.array(rs), np.array(prims))
         # self-collision: primitive bounding spheres, then sphere pairs, for the robot's filtered pairs
         pairs = sorted((int(cp.first), int(cp.second)) for cp in robot.geom_model.collisionPairs)
         pairset = set(pairs)
@@ -166,12 +177,10 @@ class CollisionWorld:
         self.obstacles: list[_Obstacle] = []
         for spec in obstacles:
             validate_spec(spec)
-            T = T_base_world @ np.asarray(spec.pose, dtype=float)
-            self.obstacles.append(_Obstacle(spec, T, DistanceBound(spec, T), coal_shape(spec),
-                                            coal.Transform3s(T[:3, :3], T[:3, 3])))
+            self.obstacles.append(_Obstacle(spec, T_base_world @ np.asarray(spec.pose, dtype=float)))
         self.names = [o.spec.name for o in self.obstacles]
         self.obs_centres = np.array([o.T_base_obs[:3, 3] for o in self.obstacles]).reshape(-1, 3)
-        self.obs_radii = np.array([o.bound.bound_radius for o in self.obstacles])
+        self.obs_radii = np.array([o.radius for o in self.obstacles])
         self.obs_set = ObstacleSet([o.spec for o in self.obstacles],
                                    np.array([o.T_base_obs for o in self.obstacles]).reshape(-1, 4, 4))
         self._req = coal.CollisionRequest()
@@ -216,7 +225,8 @@ class CollisionWorld:
             self._ignore_cache[key] = ign
         return self._ignore_cache[key]
 
-    def _obstacle_hits(self, frames, ctx: CheckContext, stats, active: np.ndarray) -> np.ndarray:
+    def _obstacle_hits(self, frames, ctx: CheckContext, stats, active: np.ndarray,
+                       collect: list[str] | None = None) -> np.ndarray:
         n = frames.shape[0]
         hit = np.zeros(n, dtype=bool)
         if not self.obstacles or not active.any():
@@ -271,7 +281,7 @@ class CollisionWorld:
         G, M = len(geo.names) + 1, len(self.obstacles)
         keys = np.unique((ns * G + (gs + 1)) * M + ms)
         for k, gi, m in zip(keys // (G * M), (keys // M) % G - 1, keys % M):
-            if hit[k]:
+            if hit[k] and (collect is None or self.names[m] in collect):
                 continue
             if stats is not None:
                 stats.narrow += 1
@@ -285,6 +295,8 @@ class CollisionWorld:
             res = coal.CollisionResult()
             if coal.collide(shape, coal.Transform3s(T[:3, :3], T[:3, 3]), ob.shape, ob.transform, self._req, res):
                 hit[k] = True
+                if collect is not None:
+                    collect.append(self.names[m])
         return hit
 
     def _self_hits(self, Q, frames, active: np.ndarray, stats) -> np.ndarray:
@@ -323,21 +335,17 @@ class CollisionWorld:
         q = np.asarray(q, dtype=float)
         out = [] if self.robot.limits.contains(q) else ["joint_limits"]
         frames = self.kin.joint_frames(q[None])
-        full, centres, radii = self.obstacles, self.obs_centres, self.obs_radii
-        names, cache, oset = self.names, self._ignore_cache, self.obs_set
-        try:
-            for m, ob in enumerate(full):
-                self.obstacles, self.names, self._ignore_cache = [ob], [ob.spec.name], {}
-                self.obs_centres, self.obs_radii = centres[m : m + 1], radii[m : m + 1]
-                self.obs_set = ObstacleSet([ob.spec], ob.T_base_obs[None])
-                if self._obstacle_hits(frames, ctx, None, np.array([True]))[0]:
-                    out.append(ob.spec.name)
-        finally:
-            self.obstacles, self.obs_centres, self.obs_radii = full, centres, radii
-            self.names, self._ignore_cache, self.obs_set = names, cache, oset
+        names: list[str] = []
+        self._obstacle_hits(frames, ctx, None, np.array([True]), collect=names)
+        out += list(dict.fromkeys(names))
         if self._self_hits(q[None], frames, np.array([True]), None)[0]:
             out.append("self")
         return out
+
+    def first_collision(self, Q: np.ndarray, ctx: CheckContext | None = None) -> int | None:
+        """Index of the first colliding state of ``Q`` (n, 6), or None."""
+        flags = self.check_states(Q, ctx)
+        return int(np.argmax(flags)) if flags.any() else None
 
     # ------------------------------------------------------------------ edges
     def edge_steps(self, qa: np.ndarray, qb: np.ndarray, attached_radius: float | None = None) -> int:
@@ -348,19 +356,110 @@ class CollisionWorld:
         disp = float(np.dot(w, np.abs(np.asarray(qb) - np.asarray(qa))))
         return max(1, int(np.ceil(disp / self.resolution)))
 
+    def clearance(self, Q: np.ndarray, ctx: CheckContext | None = None) -> np.ndarray:
+        """(N,) lower bound [m] on how far any robot point may move before it can touch an obstacle or another
+        link (self-collision distances count half, both links may move), for ``Q`` (N, 6); ≤ 0 when unsure."""
+        ctx = ctx or CheckContext()
+        Q = np.atleast_2d(np.asarray(Q, dtype=float))
+        frames = self.kin.joint_frames(Q)
+        geo = self.geo
+        n = len(Q)
+        L = geo.link_bounds.world_centres(frames)  # (N, P, 3)
+        Lr = geo.link_bounds.radius
+        if ctx.attached_radius is not None:
+            L = np.concatenate([L, self.tcp_poses(frames)[:, None, :3, 3]], axis=1)
+            Lr = np.append(Lr, ctx.attached_radius)
+        c = np.full(n, np.inf)
+        if self.obstacles:
+            d = self.obs_set.all_bounds(L.reshape(-1, 3)).reshape(n, len(Lr), -1) - Lr[None, :, None]
+            d[:, self._prim_ignored(ctx)] = np.inf
+            c = d.min(axis=(1, 2))
+        if len(geo.gpair_a):
+            Cg = geo.prim_bounds.world_centres(frames)
+            diff = Cg[:, geo.gpair_a] - Cg[:, geo.gpair_b]
+            ds = np.sqrt(np.einsum("npk,npk->np", diff, diff)) - geo.prim_bounds.radius[geo.gpair_a] \
+                - geo.prim_bounds.radius[geo.gpair_b]
+            c = np.minimum(c, ds.min(axis=1) / 2.0)
+        return c
+
+    def _prim_ignored(self, ctx: CheckContext) -> np.ndarray:
+        """(P + held, M) bool: level-1 primitive p may touch obstacle m (all of its spheres may)."""
+        key = ("prim", ctx.ignore, ctx.ignore_all_links, ctx.attached_radius is not None)
+        if key not in self._ignore_cache:
+            ign = self._ignored(ctx)
+            rows = []
+            for k in range(self.geo.joint_sph.shape[0]):
+                idx = self.geo.joint_sph[k][self.geo.joint_sph[k] >= 0]
+                rows.append(ign[idx].all(axis=0))
+            if ctx.attached_radius is not None:
+                rows.append(ign[-1])
+            self._ignore_cache[key] = np.array(rows).reshape(len(rows), len(self.obstacles))
+        return self._ignore_cache[key]
+
     def check_edge(self, qa: np.ndarray, qb: np.ndarray, ctx: CheckContext | None = None,
                    stats: CheckStats | None = None, include_start: bool = False) -> bool:
         """True when the straight joint-space edge qa → qb (6,) is collision-free.
 
-        The end state qb is always checked, qa only with ``include_start`` (it is usually known free).
-        States are visited coarse-to-fine (bit-reversed order) in growing batches with early exit.
+        Conservative advancement, vectorised: the clearance lower bound c at sampled states certifies a
+        whole interval when (c_i + c_j − d_ij) / 2 ≥ margin, d_ij bounding the motion of every robot point
+        between them; uncertified intervals are split until d_ij ≤ resolution, where two exactly
+        checked free end states (≥ margin + resolution / 2 from everything) certify it. The end state
+        qb is always checked, qa only with ``include_start``.
         """
         qa, qb = np.asarray(qa, dtype=float), np.asarray(qb, dtype=float)
-        n = self.edge_steps(qa, qb, ctx.attached_radius if ctx else None)
+        ctx = ctx or CheckContext()
         if stats is not None:
             stats.edges += 1
-        k = np.arange(0 if include_start else 1, n + 1)
-        return self._check_ordered(qa + (qb - qa) * (k[_coarse_to_fine_order(len(k))] / n)[:, None], ctx, stats)
+        w = self.weights + (ctx.attached_radius or 0.0)
+        total = float(np.dot(w, np.abs(qb - qa)))
+        n0 = int(min(32, max(1, np.ceil(total / self.resolution))))
+        t = np.linspace(0.0, 1.0, n0 + 1)
+        c = self._certify_states(qa + (qb - qa) * t[:, None], ctx, stats, skip_first=not include_start)
+        if c is None:
+            return False
+        lo, hi, clo, chi = t[:-1], t[1:], c[:-1], c[1:]
+        while len(lo):
+            disp = total * (hi - lo)
+            open_ = (clo + chi - disp) / 2.0 < self.margin - 1e-12
+            if not open_.any():
+                return True
+            lo, hi, clo, chi = lo[open_], hi[open_], clo[open_], chi[open_]
+            k = np.maximum(2, np.minimum(8, np.ceil(total * (hi - lo) / self.resolution))).astype(int)
+            km = int(k.max())
+            frac = np.arange(1, km)[None, :] / k[:, None]  # interior split points per interval
+            valid = frac < 1.0 - 1e-12
+            tm = (lo[:, None] + (hi - lo)[:, None] * frac)[valid]
+            cm = self._certify_states(qa + (qb - qa) * tm[:, None], ctx, stats)
+            if cm is None:
+                return False
+            # rebuild the sub-intervals of every open interval
+            grid = np.full(valid.shape, np.nan)
+            grid[valid] = tm
+            cgrid = np.full(valid.shape, np.nan)
+            cgrid[valid] = cm
+            nlo, nhi, nclo, nchi = [], [], [], []
+            for i in range(len(lo)):
+                pts = np.concatenate([[lo[i]], grid[i][valid[i]], [hi[i]]])
+                cs = np.concatenate([[clo[i]], cgrid[i][valid[i]], [chi[i]]])
+                nlo.append(pts[:-1]); nhi.append(pts[1:]); nclo.append(cs[:-1]); nchi.append(cs[1:])
+            lo, hi, clo, chi = (np.concatenate(v) for v in (nlo, nhi, nclo, nchi))
+        return True
+
+    def _certify_states(self, Q: np.ndarray, ctx: CheckContext, stats, skip_first: bool = False) -> np.ndarray | None:
+        """Clearances of ``Q`` (n, 6), raised to the exact margin for states the exact check proves free;
+        None when a state collides. ``skip_first``: the first state is known free (clearance ≥ margin+res/2)."""
+        c = self.clearance(Q, ctx)
+        if stats is not None:
+            stats.states += len(Q) - int(skip_first)
+        need = c < self.eff_margin
+        if skip_first:
+            need[0] = False
+            c[0] = max(c[0], self.eff_margin)
+        if need.any():
+            if self.check_states(Q[need], ctx, stats).any():
+                return None
+            c[need] = self.eff_margin
+        return c
 
     def _check_ordered(self, Q: np.ndarray, ctx, stats, first: int = 16) -> bool:
         start, batch = 0, first

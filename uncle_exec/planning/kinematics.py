@@ -104,7 +104,8 @@ class SphereModel:
                 half = (hi - lo) / 2.0
                 P = P @ np.block([[np.eye(3), ((lo + hi) / 2.0)[:, None]], [np.zeros((1, 3)), np.ones((1, 1))]])
                 cross = None
-            ax = int(np.argmax(half))
+            # cylinders: along their own axis (z) with the disc radius as cross-section, boxes: longest side
+            ax = 2 if cross is not None else int(np.argmax(half))
             others = [i for i in range(3) if i != ax]
             cross_r = cross if cross is not None else float(np.linalg.norm(half[others]))
             n = max(1, int(np.ceil(half[ax] / (max_overshoot * cross_r))))

@@ -265,3 +265,30 @@ class ObstacleSet:
             else:
                 out[sel] = (np.einsum("kpi,ki->kp", self.normals[o], p) + self.offsets[o]).max(axis=1)
         return out
+
+    def all_bounds(self, points: np.ndarray) -> np.ndarray:
+        """(K, M) lower bounds of the distance from every point (K, 3) to every obstacle."""
+        K, M = len(points), len(self.code)
+        out = np.empty((K, M))
+        for c in self.present:
+            o = np.nonzero(self.code == c)[0]
+            if c == 0:
+                d = points[:, None, :] - self.centre[o][None]
+                out[:, o] = np.sqrt(np.einsum("kmi,kmi->km", d, d)) - self.size[o, 0]
+                continue
+            p = np.einsum("mij,kj->kmi", self.R[o], points) + self.t[o][None]
+            s = self.size[o][None]
+            if c == 1:
+                q = np.abs(p) - s
+                out[:, o] = np.linalg.norm(np.maximum(q, 0.0), axis=2) + np.minimum(q.max(axis=2), 0.0)
+            elif c == 2:
+                q = np.stack([np.hypot(p[..., 0], p[..., 1]) - s[..., 0], np.abs(p[..., 2]) - s[..., 1] / 2.0], axis=2)
+                out[:, o] = np.linalg.norm(np.maximum(q, 0.0), axis=2) + np.minimum(q.max(axis=2), 0.0)
+            elif c == 3:
+                z = np.clip(p[..., 2], -s[..., 1] / 2.0, s[..., 1] / 2.0)
+                out[:, o] = np.sqrt(p[..., 0] ** 2 + p[..., 1] ** 2 + (p[..., 2] - z) ** 2) - s[..., 0]
+            elif c == 4:
+                out[:, o] = s.min(axis=2) * (np.linalg.norm(p / s, axis=2) - 1.0)
+            else:
+                out[:, o] = (np.einsum("mpi,kmi->kmp", self.normals[o], p) + self.offsets[o][None]).max(axis=2)
+        return out

@@ -26,7 +26,7 @@ from ..robot import RobotModel
 from .collision import CheckContext, CheckStats, CollisionWorld
 from .ik import dls, solve_ik
 from .joint_planner import plan_joint_path
-from .obstacles import ObstacleError, bounding_radius
+from .obstacles import ObstacleError
 from .profile import PlannerProfile, load_profile
 
 log = logging.getLogger(__name__)
@@ -85,6 +85,10 @@ class PickPlan:
         method: ``straight`` or the OMPL planner used for the transit.
         attached_radius: radius [m] of the fruit model held at the TCP after the grasp.
         profile: profile name.
+        finger_width: jaw opening [m] the plan assumes up to the grasp (open the gripper to it before
+            the transit; the planner modelled the fingers at this opening).
+        T_world_grasp: (4, 4) the grasp pose planned: the given one, or it rolled about its approach axis
+            (profile ``approach_rolls``) when the given one was blocked.
     """
 
     segments: list[PathSegment]
@@ -98,6 +102,8 @@ class PickPlan:
     method: str = "straight"
     attached_radius: float = 0.0
     profile: str = ""
+    finger_width: float = 0.0
+    T_world_grasp: np.ndarray | None = None
 
     def segment(self, name: str) -> PathSegment:
         return next(s for s in self.segments if s.name == name)
@@ -226,55 +232,40 @@ def plan_pick(scene: PlanningScene, target_fruit_id: int, grasp, profile: Planne
         world, target_name = _world_for(scene, profile, target_fruit_id, T_grasp[:3, 3], width / 2.0)
     except ObstacleError as exc:
         return fail("input", "bad_input", str(exc))
-    target = next((o for o in world.obstacles if o.spec.name == target_name), None)
-    # the held fruit: a sphere at the TCP around the target's model, without the obstacle clearance
-    attached_r = (float(np.linalg.norm(target.spec.pose[:3, 3] - T_grasp[:3, 3])) + bounding_radius(target.spec)
-                  - profile.clearance if target is not None else width / 2.0)
-    attached_r = float(np.clip(attached_r, width / 2.0, 0.05))
+    # the held fruit: a sphere at the TCP with the grasp's half width (its equator radius). Its length
+    # along the hanging axis is not modelled; a bounding sphere of the whole fruit would already touch
+    # the gutter the fruit hangs in front of.
+    attached_r = width / 2.0
     held = tuple(n for n in [target_name] + [o.spec.name for o in world.obstacles if _is_target_stem(o.spec, target_fruit_id)] if n)
     ctx_transit = CheckContext(label="transit")
     ctx_approach = CheckContext(ignore=held, label="approach")
     ctx_held = CheckContext(ignore_all_links=held, attached_radius=attached_r, label="lift")
 
     T_bw = invert_pose(np.asarray(scene.T_world_base, dtype=float))
-    poses = {k: T_bw @ v for k, v in grasp_poses(T_grasp, profile).items()}
-    rng = np.random.default_rng(profile.seed)
-    ik = profile.ik
     if not world.is_free(q_start, ctx_transit, stats):
         hits = world.colliding_obstacles(q_start, ctx_transit)
         return fail("transit", "start_in_collision", "start configuration collides with "
                     + (", ".join(hits) or "joint limits"))
 
-    # 1. pre-grasp IK, nearest to the start, free for the transit context
-    t0 = time.perf_counter()
-    res = solve_ik(robot, poses["pregrasp"], q_start, rng, ik.restarts, ik.max_iterations, ik.damping,
-                   ik.position_tolerance, ik.rotation_tolerance,
-                   is_free=lambda q: world.is_free(q, ctx_transit, stats), extra_seeds=(robot.q_ready,))
-    timings["ik"] = time.perf_counter() - t0
-    if not res.ok:
-        reason = "goal_in_collision" if res.reason == "in_collision" else (res.reason or "unreachable")
-        return fail("pregrasp", reason, res.detail)
-    q_pre = res.q
-
-    # 2. straight approach, lift and retreat lines (IK chains) — each checked densely
-    segs = {}
-    q_from = q_pre
-    for name, a, b, ctx in (("approach", "pregrasp", "grasp", ctx_approach), ("lift", "grasp", "lift", ctx_held),
-                            ("retreat", "lift", "retreat", ctx_held)):
-        t0 = time.perf_counter()
-        path, why = cartesian_line(robot, q_from, poses[a], poses[b], profile.cartesian_step)
-        if path is None:
-            return fail(name, "unreachable", why)
-        if not world.check_path(path, ctx, stats):
-            timings[name] = time.perf_counter() - t0
-            bad = next((i for i, q in enumerate(path) if not world.is_free(q, ctx)), len(path) - 1)
-            hits = world.colliding_obstacles(path[bad], ctx)
-            return fail(name, "in_collision", f"{name} line hits {', '.join(hits) or 'an obstacle between waypoints'}")
-        timings[name] = time.perf_counter() - t0
-        segs[name] = path
-        q_from = path[-1]
-        if time.perf_counter() - t_start > profile.time_budget:
-            return fail(name, "timeout", f"budget {profile.time_budget:.2f} s spent")
+    # 1-2. pre-grasp IK and the straight approach / lift / retreat lines, for the grasp and its rolls
+    first_failure = None
+    for roll in [0.0] + [r for r in profile.approach_rolls if r != 0.0]:
+        T_try = T_grasp @ _roll(roll)
+        if roll != 0.0 and abs(T_try[2, 0]) > profile.max_jaw_vertical:
+            continue
+        poses = {k: T_bw @ v for k, v in grasp_poses(T_try, profile).items()}
+        got = _grasp_side(robot, world, poses, q_start, profile, ctx_transit, ctx_approach, ctx_held, stats, timings)
+        if len(got) == 2:  # (q_pre, segments); failures are (stage, reason, detail)
+            q_pre, segs = got
+            T_grasp = T_try
+            break
+        first_failure = first_failure or got
+        if got[1] == "timeout" or time.perf_counter() - t_start > profile.time_budget:
+            return fail(got[0], "timeout", f"budget {profile.time_budget:.2f} s spent")
+    else:
+        stage, reason, detail = first_failure
+        n = 1 + sum(1 for r in profile.approach_rolls if r != 0.0)
+        return fail(stage, reason, detail + (f" (and {n - 1} rolled approaches)" if n > 1 else ""))
 
     # 3. transit to the pre-grasp
     t0 = time.perf_counter()
@@ -289,8 +280,51 @@ def plan_pick(scene: PlanningScene, target_fruit_id: int, grasp, profile: Planne
         segments=[PathSegment("transit", jp.path)] + [PathSegment(n, segs[n]) for n in ("approach", "lift", "retreat")],
         q_pregrasp=q_pre, q_grasp=segs["approach"][-1], q_lift=segs["lift"][-1], q_retreat=segs["retreat"][-1],
         timings=timings, checks=stats.states, narrow=stats.narrow, method=jp.method, attached_radius=attached_r,
-        profile=profile.name,
+        profile=profile.name, finger_width=world.finger_width, T_world_grasp=T_grasp,
     )
+
+
+def _roll(angle: float) -> np.ndarray:
+    """(4, 4) rotation by ``angle`` about the TCP's approach axis (z)."""
+    c, s = np.cos(angle), np.sin(angle)
+    T = np.eye(4)
+    T[:2, :2] = [[c, -s], [s, c]]
+    return T
+
+
+def _grasp_side(robot, world, poses, q_start, profile, ctx_transit, ctx_approach, ctx_held, stats, timings):
+    """IK for the pre-grasp and the three straight lines; ((q_pre, segments) | (stage, reason, detail))."""
+    t_start = time.perf_counter()
+    ik = profile.ik
+    rng = np.random.default_rng(profile.seed)
+    t0 = time.perf_counter()
+    res = solve_ik(robot, poses["pregrasp"], q_start, rng, ik.restarts, ik.max_iterations, ik.damping,
+                   ik.position_tolerance, ik.rotation_tolerance,
+                   is_free=lambda q: world.is_free(q, ctx_transit, stats), extra_seeds=(robot.q_ready,))
+    timings["ik"] = timings.get("ik", 0.0) + time.perf_counter() - t0
+    if not res.ok:
+        reason = "goal_in_collision" if res.reason == "in_collision" else (res.reason or "unreachable")
+        return ("pregrasp", reason, res.detail)
+    segs = {}
+    q_from = res.q
+    for name, a, b, ctx in (("approach", "pregrasp", "grasp", ctx_approach), ("lift", "grasp", "lift", ctx_held),
+                            ("retreat", "lift", "retreat", ctx_held)):
+        t0 = time.perf_counter()
+        path, why = cartesian_line(robot, q_from, poses[a], poses[b], profile.cartesian_step)
+        ok = path is not None and world.check_path(path, ctx, stats)
+        timings[name] = timings.get(name, 0.0) + time.perf_counter() - t0
+        if path is None:
+            return (name, "unreachable", why)
+        if not ok:
+            dense = world.densify(path, ctx)
+            bad = world.first_collision(dense, ctx)
+            hits = world.colliding_obstacles(dense[bad if bad is not None else -1], ctx)
+            return (name, "in_collision", f"{name} line hits {', '.join(hits) or 'an obstacle between waypoints'}")
+        segs[name] = path
+        q_from = path[-1]
+        if time.perf_counter() - t_start > profile.time_budget:
+            return (name, "timeout", "")
+    return res.q, segs
 
 
 def plan_place(scene: PlanningScene, q_start: np.ndarray, T_world_drop: np.ndarray,

@@ -50,6 +50,11 @@ class PlannerProfile(StrictModel):
         cartesian_step: spacing of IK waypoints on the straight Cartesian approach / lift [m].
         pregrasp_opening: the jaw opens to the grasp width plus this [m] (capped at the maximum) for the
             approach; the planner models the fingers at that opening.
+        approach_rolls: rotations [rad] of the grasp about its approach axis tried, in order, when the
+            given grasp's approach or lift is blocked (a centroid grasp of a near-round fruit keeps its
+            contacts' quality under roll); empty = only the given grasp.
+        max_jaw_vertical: a rolled grasp is tried only while |jaw axis · world z| ≤ this (the paper's
+            θ_vert = 0.5 filter).
         seed: OMPL / IK random seed.
     """
 
@@ -69,7 +74,9 @@ class PlannerProfile(StrictModel):
     lift_up: float = Field(0.02, ge=0.0, le=0.3)
     retreat: float = Field(0.08, ge=0.0, le=0.5)
     cartesian_step: float = Field(0.005, gt=0.0, le=0.05)
-    pregrasp_opening: float = Field(0.015, ge=0.0, le=0.1)
+    pregrasp_opening: float = Field(0.010, ge=0.0, le=0.1)
+    approach_rolls: list[float] = Field(default_factory=list)
+    max_jaw_vertical: float = Field(0.5, ge=0.0, le=1.0)
     seed: int = 0
     ik: IKSettings = Field(default_factory=IKSettings)
 

@@ -5,8 +5,9 @@ collisions. :func:`time_parameterize` turns it into a :class:`JointTrajectory` s
 backend's control period ``dt``:
 
 * ``mode="phase"`` (default): every edge is one rest-to-rest ruckig solve with phase
-  synchronisation, so all joints start, accelerate and stop together and the arm stays on the
-  straight joint-space line the planner validated (to floating-point precision).
+  synchronisation (a 1-DoF solve along the edge, see :func:`_line`), so all joints start,
+  accelerate and stop together and the arm stays on the straight joint-space line the planner
+  validated (to floating-point precision).
 * ``mode="blended"``: interior waypoints get non-zero velocities, which is faster but leaves the
   validated lines. Every sampled state is re-checked with the ``validity`` callback (and the
   position limits); an edge that fails falls back to rest at both of its ends, until every edge
@@ -21,24 +22,24 @@ Units: rad, rad/s, rad/s², rad/s³, s. Arrays are ``(T, 6)`` for T samples of t
 
 from __future__ import annotations
 
-import json
 import logging
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
-from pathlib import Path
+from dataclasses import dataclass
 from typing import Any, Literal, Protocol
 
 import numpy as np
 from ruckig import DurationDiscretization, InputParameter, Result, Ruckig, RuckigError, Synchronization, Trajectory
 
+from .joint_trajectory import DOF, JointTrajectory, PhaseSpan, TrajectoryError, concatenate
+
+__all__ = [
+    "ArrayLimits", "JointLimitsLike", "JointTrajectory", "PhaseSpan", "TrajectoryError", "as_limits", "concatenate",
+    "merge_collinear", "parameterize_dense", "parameterize_segments", "polyline_tube", "scaled_limits",
+    "time_parameterize", "z1_limits",
+]
+
 log = logging.getLogger(__name__)
-
-DOF = 6
-
-
-class TrajectoryError(ValueError):
-    """A path or limit set that cannot be time-parameterised (the message says why)."""
 
 
 class JointLimitsLike(Protocol):
@@ -103,151 +104,6 @@ def scaled_limits(limits: JointLimitsLike, scale: float) -> ArrayLimits:
     return ArrayLimits(lim.lower, lim.upper, lim.velocity * scale, lim.acceleration * scale**2, lim.jerk * scale**3)
 
 
-@dataclass(frozen=True)
-class PhaseSpan:
-    """Samples ``start … stop`` (inclusive) of a trajectory belong to the path segment ``name``."""
-
-    name: str
-    start: int
-    stop: int
-
-
-@dataclass
-class JointTrajectory:
-    """A joint trajectory sampled every ``dt`` seconds.
-
-    Attributes:
-        t: ``(T,)`` s, ``t[k] = k·dt``.
-        q, qd, qdd: ``(T, 6)`` rad, rad/s, rad/s²; ``q[0]`` and ``q[-1]`` are the path's ends exactly.
-        dt: the control period the samples are for [s].
-        phases: which samples belong to which path segment (``PhaseSpan``), may be empty.
-        waypoints: ``(W, 6)`` the (merged) waypoints the trajectory passes through at rest or blended.
-    """
-
-    t: np.ndarray
-    q: np.ndarray
-    qd: np.ndarray
-    qdd: np.ndarray
-    dt: float
-    phases: list[PhaseSpan] = field(default_factory=list)
-    waypoints: np.ndarray | None = None
-
-    def __post_init__(self) -> None:
-        self.t = np.asarray(self.t, float).reshape(-1)
-        n = len(self.t)
-        for name in ("q", "qd", "qdd"):
-            a = np.asarray(getattr(self, name), float)
-            if a.shape != (n, DOF):
-                raise TrajectoryError(f"trajectory {name} must have shape ({n}, 6), got {a.shape}")
-            if not np.all(np.isfinite(a)):
-                raise TrajectoryError(f"trajectory {name} contains NaN or inf")
-            setattr(self, name, a)
-        if n == 0:
-            raise TrajectoryError("a trajectory needs at least one sample")
-        if not (self.dt > 0 and math.isfinite(self.dt)):
-            raise TrajectoryError(f"trajectory dt must be positive, got {self.dt}")
-        if self.waypoints is not None:
-            self.waypoints = np.asarray(self.waypoints, float).reshape(-1, DOF)
-
-    @property
-    def duration(self) -> float:
-        """Time of the last sample [s]."""
-        return float(self.t[-1])
-
-    def __len__(self) -> int:
-        return len(self.t)
-
-    def phase_at(self, k: int) -> str:
-        """Name of the segment sample ``k`` belongs to ('' when none)."""
-        for span in self.phases:
-            if span.start <= k <= span.stop:
-                return span.name
-        return ""
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "dt": self.dt,
-            "t": self.t.tolist(),
-            "q": self.q.tolist(),
-            "qd": self.qd.tolist(),
-            "qdd": self.qdd.tolist(),
-            "phases": [{"name": p.name, "start": p.start, "stop": p.stop} for p in self.phases],
-            "waypoints": None if self.waypoints is None else self.waypoints.tolist(),
-        }
-
-    def to_json(self, path: str | Path | None = None) -> str:
-        """Serialise (full float precision); also write it to ``path`` when given."""
-        text = json.dumps(self.to_dict())
-        if path is not None:
-            Path(path).write_text(text)
-        return text
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> JointTrajectory:
-        try:
-            return cls(
-                t=np.asarray(data["t"], float),
-                q=np.asarray(data["q"], float),
-                qd=np.asarray(data["qd"], float),
-                qdd=np.asarray(data["qdd"], float),
-                dt=float(data["dt"]),
-                phases=[PhaseSpan(str(p["name"]), int(p["start"]), int(p["stop"])) for p in data.get("phases", [])],
-                waypoints=None if data.get("waypoints") is None else np.asarray(data["waypoints"], float),
-            )
-        except (KeyError, TypeError, ValueError) as exc:
-            raise TrajectoryError(f"not a joint trajectory: {exc}") from None
-
-    @classmethod
-    def from_json(cls, text_or_path: str | Path) -> JointTrajectory:
-        """Read from a JSON string or a file path."""
-        text = str(text_or_path)
-        if not text.lstrip().startswith("{"):
-            p = Path(text)
-            if not p.is_file():
-                raise TrajectoryError(f"{p}: file not found")
-            text = p.read_text()
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise TrajectoryError(f"not valid JSON: {exc}") from None
-        if not isinstance(data, dict):
-            raise TrajectoryError("a trajectory JSON must be an object")
-        return cls.from_dict(data)
-
-
-def concatenate(parts: Sequence[tuple[str, JointTrajectory]]) -> JointTrajectory:
-    """Join trajectories that meet at rest (``parts[i]`` ends where ``parts[i+1]`` starts) into one."""
-    if not parts:
-        raise TrajectoryError("nothing to concatenate")
-    dt = parts[0][1].dt
-    qs, qds, qdds, phases, wps = [], [], [], [], []
-    offset = 0
-    for i, (name, tr) in enumerate(parts):
-        if abs(tr.dt - dt) > 1e-12:
-            raise TrajectoryError("all parts must share one dt")
-        first = 0 if i == 0 else 1
-        if i > 0 and np.max(np.abs(tr.q[0] - qs[-1][-1])) > 1e-9:
-            raise TrajectoryError(f"part {name!r} does not start where the previous one ends")
-        qs.append(tr.q[first:])
-        qds.append(tr.qd[first:])
-        qdds.append(tr.qdd[first:])
-        start = offset if i == 0 else offset - 1
-        offset += len(tr) - first
-        phases.append(PhaseSpan(name, max(start, 0), offset - 1))
-        if tr.waypoints is not None:
-            wps.append(tr.waypoints if i == 0 else tr.waypoints[1:])
-    q = np.concatenate(qs)
-    return JointTrajectory(
-        t=np.arange(len(q)) * dt,
-        q=q,
-        qd=np.concatenate(qds),
-        qdd=np.concatenate(qdds),
-        dt=dt,
-        phases=phases,
-        waypoints=np.concatenate(wps) if wps else None,
-    )
-
-
 def merge_collinear(path: np.ndarray, tol: float = 1e-6) -> np.ndarray:
     """Drop waypoints that lie on the straight line between their kept neighbours.
 
@@ -302,9 +158,8 @@ def _validate_path(path: Any, lim: ArrayLimits, tol: float = 1e-9) -> np.ndarray
     return np.clip(q, lim.lower, lim.upper)
 
 
-def _solve(
-    q0: np.ndarray, q1: np.ndarray, v0: np.ndarray, v1: np.ndarray, lim: ArrayLimits, dt: float, phase: bool
-) -> Trajectory:
+def _solve(q0: np.ndarray, q1: np.ndarray, v0: np.ndarray, v1: np.ndarray, lim: ArrayLimits, dt: float) -> Trajectory:
+    """One state-to-state 6-DoF solve with time synchronisation (blended edges)."""
     inp = InputParameter(DOF)
     inp.current_position = q0.tolist()
     inp.current_velocity = v0.tolist()
@@ -315,7 +170,7 @@ def _solve(
     inp.max_velocity = lim.velocity.tolist()
     inp.max_acceleration = lim.acceleration.tolist()
     inp.max_jerk = lim.jerk.tolist()
-    inp.synchronization = Synchronization.Phase if phase else Synchronization.Time
+    inp.synchronization = Synchronization.Time
     inp.duration_discretization = DurationDiscretization.Discrete  # duration = whole number of cycles
     traj = Trajectory(DOF)
     try:
@@ -338,6 +193,44 @@ def _sample(traj: Trajectory, q0: np.ndarray, q1: np.ndarray, dt: float) -> tupl
         P[k], V[k], A[k] = p, v, a
     P[0], P[-1] = q0, q1
     return P, V, A
+
+
+def _line(q0: np.ndarray, q1: np.ndarray, lim: ArrayLimits, dt: float) -> tuple[np.ndarray, ...]:
+    """Rest-to-rest along the straight line q0 → q1: phase synchronisation as one 1-DoF ruckig solve
+    on the line parameter s ∈ [0, 1], q(t) = q0 + s(t)·(q1 − q0).
+
+    The limits of s are the tightest joint's (v_j / |Δq_j| etc.), so every joint stays within its
+    own limits and all joints start, cruise and stop together. (ruckig's 6-DoF ``Phase`` mode falls
+    back to time synchronisation in some rest-to-rest cases — found by the property tests — and
+    then leaves the line; the 1-D form cannot.)
+    """
+    d = q1 - q0
+    ad = np.abs(d)
+    moving = ad > 0
+    inp = InputParameter(1)
+    inp.current_position, inp.target_position = [0.0], [1.0]
+    inp.current_velocity = inp.current_acceleration = inp.target_velocity = inp.target_acceleration = [0.0]
+    inp.max_velocity = [float(np.min(lim.velocity[moving] / ad[moving]))]
+    inp.max_acceleration = [float(np.min(lim.acceleration[moving] / ad[moving]))]
+    inp.max_jerk = [float(np.min(lim.jerk[moving] / ad[moving]))]
+    inp.duration_discretization = DurationDiscretization.Discrete
+    traj = Trajectory(1)
+    try:
+        res = Ruckig(1, dt).calculate(inp, traj)
+    except RuckigError as exc:
+        raise TrajectoryError(f"ruckig rejected the segment: {exc}") from None
+    if res not in (Result.Working, Result.Finished):
+        raise TrajectoryError(f"ruckig could not solve the segment ({res})")
+    n = max(1, int(round(traj.duration / dt)))
+    S = np.empty((n + 1, 3))
+    for k in range(n + 1):
+        p, v, a = traj.at_time(min(k * dt, traj.duration))
+        S[k] = p[0], v[0], a[0]
+    S[0] = 0.0, 0.0, 0.0
+    S[-1] = 1.0, 0.0, 0.0
+    P = q0 + np.outer(S[:, 0], d)
+    P[-1] = q1
+    return P, np.outer(S[:, 1], d), np.outer(S[:, 2], d)
 
 
 def _waypoint_velocities(wp: np.ndarray, lim: ArrayLimits, fraction: float) -> np.ndarray:
@@ -388,6 +281,7 @@ def time_parameterize(
         mode: ``"phase"`` (rest at every waypoint, exact straight edges) or ``"blended"``.
         validity: ``validity(q (6,)) -> bool`` for blended mode; every sampled state of a blended edge
             is checked and an edge that fails falls back to rest-to-rest (required for blended mode).
+            A callable with ``batched = True`` gets all samples of an edge at once, ``(m, 6) -> (m,)``.
         merge_tol: collinearity tolerance [rad] for merging waypoints first.
         blend_fraction: fraction of the admissible speed used at blended waypoints.
         name: segment name recorded in ``phases``.
@@ -416,15 +310,20 @@ def time_parameterize(
     pieces: list[tuple[np.ndarray, np.ndarray, np.ndarray] | None] = [None] * n_edges
 
     def solve_edge(i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        at_rest = not np.any(vel[i]) and not np.any(vel[i + 1])
-        tr = _solve(wp[i], wp[i + 1], vel[i], vel[i + 1], lim, dt, phase=at_rest)
+        if not np.any(vel[i]) and not np.any(vel[i + 1]):
+            return _line(wp[i], wp[i + 1], lim, dt)
+        tr = _solve(wp[i], wp[i + 1], vel[i], vel[i + 1], lim, dt)
         return _sample(tr, wp[i], wp[i + 1], dt)
 
     for i in range(n_edges):
         pieces[i] = solve_edge(i)
     if mode == "blended":
+        checked: dict[int, bool] = {}  # edge → invalid, dropped when the edge is re-solved
         for _ in range(n_edges + 1):
-            failed = [i for i in range(n_edges) if _edge_invalid(pieces[i], vel[i], vel[i + 1], lim, validity)]
+            for i in range(n_edges):
+                if i not in checked:
+                    checked[i] = _edge_invalid(pieces[i], vel[i], vel[i + 1], lim, validity)
+            failed = [i for i in range(n_edges) if checked[i]]
             if not failed:
                 break
             log.debug("blended edges %s failed re-validation; resting at their ends", failed)
@@ -435,6 +334,7 @@ def time_parameterize(
                 redo.update(k for k in (i - 1, i, i + 1) if 0 <= k < n_edges)
             for k in sorted(redo):
                 pieces[k] = solve_edge(k)
+                checked.pop(k, None)
     P = np.concatenate([pieces[0][0]] + [p[0][1:] for p in pieces[1:]])  # type: ignore[index]
     V = np.concatenate([pieces[0][1]] + [p[1][1:] for p in pieces[1:]])  # type: ignore[index]
     A = np.concatenate([pieces[0][2]] + [p[2][1:] for p in pieces[1:]])  # type: ignore[index]
@@ -457,7 +357,11 @@ def _edge_invalid(
     P = piece[0]
     if np.any(P < lim.lower - 1e-9) or np.any(P > lim.upper + 1e-9):
         return True
-    return validity is not None and not all(bool(validity(p)) for p in P)
+    if validity is None:
+        return False
+    if getattr(validity, "batched", False):
+        return not bool(np.all(validity(P)))
+    return not all(bool(validity(p)) for p in P)
 
 
 def polyline_tube(path: Any, radius: float) -> Callable[[np.ndarray], bool]:
@@ -474,13 +378,17 @@ def polyline_tube(path: Any, radius: float) -> Callable[[np.ndarray], bool]:
     a, d, L2 = a[keep], d[keep], L2[keep]
     r = float(radius)
 
-    def valid(q: np.ndarray) -> bool:
-        q = np.asarray(q, float).reshape(DOF)
+    def valid(q: np.ndarray):
+        Q = np.asarray(q, float).reshape(-1, DOF)
         if len(a) == 0:
-            return bool(np.linalg.norm(q - wp[0]) <= r)
-        s = np.clip(np.einsum("ij,ij->i", q - a, d) / L2, 0.0, 1.0)
-        return bool(np.min(np.linalg.norm(q - a - s[:, None] * d, axis=1)) <= r)
+            ok = np.linalg.norm(Q - wp[0], axis=1) <= r
+        else:
+            rel = Q[:, None, :] - a[None]  # (m, e, 6)
+            s = np.clip(np.einsum("mej,ej->me", rel, d) / L2, 0.0, 1.0)
+            ok = np.min(np.linalg.norm(rel - s[..., None] * d[None], axis=2), axis=1) <= r
+        return bool(ok[0]) if np.ndim(q) == 1 else ok
 
+    valid.batched = True  # type: ignore[attr-defined]  # accepts (m, 6) and returns (m,) bools
     return valid
 
 

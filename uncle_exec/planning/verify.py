@@ -57,6 +57,16 @@ def densify_tcp(robot: RobotModel, path: np.ndarray, tcp_spacing: float = 0.001,
     return np.concatenate(out, axis=0)
 
 
+def recheck_plan(robot: RobotModel, arm: PyBulletRobot, plan, bodies: dict[str, int], target: str | None = None,
+                 tcp_spacing: float = 0.001, margin: float = 0.0) -> RecheckReport:
+    """:func:`recheck_segments` for a ``PickPlan`` with the fingers at the plan's ``finger_width``."""
+    arm.set_finger_width(plan.finger_width)
+    try:
+        return recheck_segments(robot, arm, plan.segments, bodies, target, tcp_spacing, margin)
+    finally:
+        arm.set_finger_width(robot.gripper_max_width)
+
+
 def recheck_segments(robot: RobotModel, arm: PyBulletRobot, segments, bodies: dict[str, int],
                      target: str | None = None, tcp_spacing: float = 0.001, margin: float = 0.0) -> RecheckReport:
     """Re-check ``segments`` (objects with ``name`` and ``q`` (n, 6)) against PyBullet ``bodies`` (label → body id).
@@ -73,9 +83,18 @@ def recheck_segments(robot: RobotModel, arm: PyBulletRobot, segments, bodies: di
     for seg in segments:
         Q = densify_tcp(robot, seg.q, tcp_spacing)
         rep.states += len(Q)
+        moving = [j for n, j in arm.link_index.items() if j >= 0 and n not in ("link00", "tcp")]
+        by_body = {b: label for label, b in bodies.items()}
         for i, q in enumerate(Q):
             arm.set_q(q)
-            for label, body in bodies.items():
+            near = set()
+            for j in moving:  # broad phase: bodies overlapping the links' AABBs (+1 cm)
+                lo, hi = p.getAABB(arm.body_id, j, physicsClientId=cid)
+                for b, _ in p.getOverlappingObjects(np.subtract(lo, 0.01), np.add(hi, 0.01), physicsClientId=cid) or ():
+                    if b in by_body:
+                        near.add(b)
+            for body in near:
+                label = by_body[body]
                 held = label == target and seg.name in ("lift", "retreat", "place")
                 if held:
                     continue

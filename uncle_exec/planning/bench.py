@@ -1,0 +1,127 @@
+"""``uncle-exec bench plan``: pick-planning success and latency over the shipped scenarios, and the speed of
+the collision checker (sphere broad phase + coal) against a coal-only check."""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections import Counter
+
+import numpy as np
+
+from ..console import emit, progress
+
+log = logging.getLogger(__name__)
+
+
+def register_bench(sub) -> None:
+    p = sub.add_parser("plan", help="pick planning over ≥100 queries: success, median/p95 time, checks/s")
+    p.add_argument("--scenarios", nargs="+", default=["greenhouse", "dense_cluster"], help="scenario names or paths")
+    p.add_argument("--seeds", type=int, default=8, help="layouts per scenario (seeds 0 … N−1, default 8)")
+    p.add_argument("--profiles", nargs="+", default=["fruit_aware", "naive"], help="planner profiles")
+    p.add_argument("--pitches", type=float, nargs="+", default=[0.35], help="approach tilts [rad], one query each")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.set_defaults(func=run)
+
+
+def _checker_speed(world, scene, profile, n: int = 256, repeats: int = 20) -> dict:
+    """States/s of the batched checker vs a per-state coal loop on the same configurations (same answers)."""
+    import coal
+
+    from .collision import CollisionWorld
+
+    specs = [s for s in scene.obstacles if profile.models_kind(s.kind)]
+    cw = CollisionWorld(world.robot, specs, world.T_world_base, profile.margin, profile.motion_resolution)
+    rng = np.random.default_rng(0)
+    r = world.robot
+    Q = np.clip(r.q_ready + rng.normal(0, 0.4, (n, 6)), r.limits.lower, r.limits.upper)
+    t0 = time.perf_counter()
+    for _ in range(repeats):
+        flags = cw.check_states(Q)
+    batched = n * repeats / (time.perf_counter() - t0)
+    single_n = 64
+    t0 = time.perf_counter()
+    for q in Q[:single_n]:
+        cw.is_free(q)
+    single = single_n / (time.perf_counter() - t0)
+    # coal only: every moving primitive against every obstacle, one state at a time
+    req = coal.CollisionRequest()
+    req.security_margin = cw.eff_margin
+    geo = cw.geo
+    moving = [g for g in range(len(geo.names)) if geo.joint[g] > 0]
+    coal_flags = []
+    t0 = time.perf_counter()
+    for q in Q[:single_n]:
+        F = cw.kin.joint_frames(q[None])[0]
+        hit = False
+        for g in moving:
+            T = F[geo.joint[g]] @ geo.placements[g]
+            tg = coal.Transform3s(T[:3, :3], T[:3, 3])
+            shape = r.geom_model.geometryObjects[g].geometry
+            for ob in cw.obstacles:
+                if coal.collide(shape, tg, ob.shape, ob.transform, req, coal.CollisionResult()):
+                    hit = True
+                    break
+            if hit:
+                break
+        coal_flags.append(hit or r.self_collision(q))
+    coal_rate = single_n / (time.perf_counter() - t0)
+    agree = float(np.mean(np.array(coal_flags) == flags[:single_n]))
+    return {"batched_states_per_s": batched, "single_state_per_s": single, "coal_only_states_per_s": coal_rate,
+            "agreement_with_coal_only": agree, "colliding_fraction": float(flags.mean()), "obstacles": len(specs)}
+
+
+def run(args) -> int:
+    from ..world.scene import World
+    from .pick import PlanFailure, plan_pick
+    from .profile import load_profile
+    from .world_scene import centroid_grasp, fruit_centre, scene_from_world
+
+    profiles = [load_profile(p) for p in args.profiles]
+    jobs = [(sc, seed) for sc in args.scenarios for seed in range(args.seeds)]
+    per = {p.name: {"t": [], "ok": 0, "n": 0, "states": 0, "reasons": Counter(), "methods": Counter()} for p in profiles}
+    checker = None
+    for sc, seed in progress(jobs, "planning"):
+        world = World.build(sc, seed=seed)
+        try:
+            for prof in profiles:
+                scene = scene_from_world(world, prof, np.random.default_rng(seed), q_start=world.robot.q_ready)
+                if checker is None and prof.models_kind("fruit"):
+                    checker = _checker_speed(world, scene, prof)
+                for f in world.fruits:
+                    for pitch in args.pitches:
+                        g = centroid_grasp(fruit_centre(world, f.fruit_id), world.T_world_base,
+                                           2.0 * f.shape.max_radius, pitch)
+                        t0 = time.perf_counter()
+                        plan = plan_pick(scene, f.fruit_id, g, prof)
+                        dt = time.perf_counter() - t0
+                        s = per[prof.name]
+                        s["n"] += 1
+                        s["t"].append(dt)
+                        s["states"] += plan.checks
+                        if isinstance(plan, PlanFailure):
+                            s["reasons"][f"{plan.stage}:{plan.reason}"] += 1
+                        else:
+                            s["ok"] += 1
+                            s["methods"][plan.method] += 1
+        finally:
+            world.close()
+    rows, result = [], {"profiles": {}, "checker": checker, "scenarios": args.scenarios, "seeds": args.seeds}
+    for name, s in per.items():
+        t = np.array(s["t"]) if s["t"] else np.zeros(1)
+        entry = {
+            "queries": s["n"], "success_rate": s["ok"] / max(1, s["n"]), "median_ms": float(np.median(t) * 1000),
+            "p95_ms": float(np.percentile(t, 95) * 1000), "max_ms": float(t.max() * 1000),
+            "states_checked": s["states"], "states_per_s_overall": s["states"] / max(t.sum(), 1e-9),
+            "transit_methods": dict(s["methods"]), "failures": dict(s["reasons"].most_common()),
+        }
+        result["profiles"][name] = entry
+        rows.append([name, entry["queries"], entry["success_rate"], entry["median_ms"], entry["p95_ms"],
+                     entry["states_per_s_overall"], ", ".join(f"{k} {v}" for k, v in s["reasons"].most_common(3))])
+    if checker:
+        rows.append(["checker (batched)", 256, checker["agreement_with_coal_only"], None, None,
+                     checker["batched_states_per_s"],
+                     f"single {checker['single_state_per_s']:.0f}/s, coal-only {checker['coal_only_states_per_s']:.0f}/s"])
+    emit(result, args.json, "pick planning", ["profile", "queries", "success", "median ms", "p95 ms", "states/s",
+                                              "top failures / notes"], rows)
+    return 0
