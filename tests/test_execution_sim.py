@@ -50,8 +50,12 @@ def test_tracks_a_planned_pick_and_grips(world, pick):
     assert abs(g.width - d) < 0.006
     assert g.force <= 2 * 8.0 * 1.05  # the averaged jaw forces stay at the commanded limit
     assert b.monitor.holding
+    n_grip = len([e for e in b.events() if e.phase == "grip"])
     rep = b.execute(trajs["lift"], "lift")
     assert rep.ok and rep.max_error <= 0.02
+    # the lift report carries the events since the approach report, those of the closing jaws too
+    assert {e.phase for e in rep.events} <= {"grip", "lift"}
+    assert len([e for e in rep.events if e.phase == "grip"]) == n_grip
     assert all(e.phase in ("transit", "approach", "grip", "lift") for e in b.events())
     assert all(e.kind != "obstacle_hit" or e.fruit_id != 0 for e in b.events())
 

@@ -74,6 +74,7 @@ class PyBulletBackend(ArmBackend):
         self._q_cmd = self.arm.get_q()
         self._qd_cmd = np.zeros(6)
         self._phase = ""
+        self._reported = 0
         self._drive(self._q_cmd, self._qd_cmd)
 
     # ------------------------------------------------------------------ low level
@@ -113,16 +114,21 @@ class PyBulletBackend(ArmBackend):
     @target_fruit_id.setter
     def target_fruit_id(self, fid: int | None) -> None:
         self.monitor = ContactMonitor(self.world, fid, self.monitor.damage_force)
+        self._reported = 0
 
     # ------------------------------------------------------------------ execute
     def execute(self, trajectory: JointTrajectory, phase: str = "") -> ExecutionReport:
-        """Track ``trajectory`` (sampled at the physics timestep) and report errors and events."""
+        """Track ``trajectory`` (sampled at the physics timestep) and report errors and events.
+
+        ``report.events`` holds every event since the previous report, so contacts made while the
+        jaws closed (phase ``grip``) arrive with the next segment's report."""
         if abs(trajectory.dt - self.dt) > 1e-9:
             raise UserError(f"trajectory sampled every {trajectory.dt} s; the simulation steps every {self.dt} s: "
                             f"re-generate it with dt={self.dt}")
         wall0 = time.perf_counter()
         self._phase = phase
-        n_ev0 = len(self.monitor.events)
+        # the report carries every event since the previous report (gripper actions included)
+        n_ev0 = min(self._reported, len(self.monitor.events))
         q_meas = self.arm.get_q()
         gap = float(np.max(np.abs(q_meas - trajectory.q[0])))
         if gap > self.safety.cfg.max_step:
@@ -172,6 +178,7 @@ class PyBulletBackend(ArmBackend):
         q_end = self.arm.get_q()
         T_cmd = self.world.T_world_base @ self.robot.fk(self._q_cmd)
         tcp_err = float(np.linalg.norm(self.arm.tcp_pose_world()[:3, 3] - T_cmd[:3, 3]))
+        self._reported = len(self.monitor.events)
         return ExecutionReport(
             ok=ok, reason=reason, phase=phase, n_commands=n, duration=self.world.sim_time - t0,
             max_tracking_error=max_err, final_error=np.abs(q_end - self._q_cmd), tcp_error=tcp_err,

@@ -400,49 +400,55 @@ class CollisionWorld:
                    stats: CheckStats | None = None, include_start: bool = False) -> bool:
         """True when the straight joint-space edge qa → qb (6,) is collision-free.
 
-        Conservative advancement, vectorised: the clearance lower bound c at sampled states certifies a
-        whole interval when (c_i + c_j − d_ij) / 2 ≥ margin, d_ij bounding the motion of every robot point
-        between them; uncertified intervals are split until d_ij ≤ resolution, where two exactly
-        checked free end states (≥ margin + resolution / 2 from everything) certify it. The end state
-        qb is always checked, qa only with ``include_start``.
+        The end state qb is always checked, qa only with ``include_start`` (it is usually known free).
         """
         qa, qb = np.asarray(qa, dtype=float), np.asarray(qb, dtype=float)
-        ctx = ctx or CheckContext()
         if stats is not None:
             stats.edges += 1
+        return self._certify_polyline(np.stack([qa, qb]), ctx or CheckContext(), stats, skip_first=not include_start)
+
+    def _certify_polyline(self, path: np.ndarray, ctx: CheckContext, stats, skip_first: bool) -> bool:
+        """Conservative advancement on every edge of ``path`` (n, 6) at once.
+
+        The clearance lower bound c at sampled states certifies the interval between two of them when
+        (c_i + c_j − d_ij) / 2 ≥ margin, d_ij bounding the motion of every robot point between them
+        (:meth:`edge_steps` weights). Uncertified intervals are split (≤ 8 parts) until d_ij ≤ resolution,
+        where two exactly checked free end states (≥ margin + resolution / 2 from everything) certify it.
+        """
         w = self.weights + (ctx.attached_radius or 0.0)
-        total = float(np.dot(w, np.abs(qb - qa)))
-        n0 = int(min(32, max(1, np.ceil(total / self.resolution))))
-        t = np.linspace(0.0, 1.0, n0 + 1)
-        c = self._certify_states(qa + (qb - qa) * t[:, None], ctx, stats, skip_first=not include_start)
+        coarse = 16.0 * self.resolution  # first samples: at most this much motion apart
+        pts = [path[:1]]
+        for a, b in zip(path[:-1], path[1:]):
+            n = int(min(64, max(1, np.ceil(float(np.dot(w, np.abs(b - a))) / coarse))))
+            pts.append(a + (b - a) * (np.arange(1, n + 1)[:, None] / n))
+        P = np.concatenate(pts)
+        c = self._certify_states(P, ctx, stats, skip_first=skip_first)
         if c is None:
             return False
-        lo, hi, clo, chi = t[:-1], t[1:], c[:-1], c[1:]
+        lo, hi, clo, chi = P[:-1], P[1:], c[:-1], c[1:]
         while len(lo):
-            disp = total * (hi - lo)
+            disp = np.abs(hi - lo) @ w
             open_ = (clo + chi - disp) / 2.0 < self.margin - 1e-12
             if not open_.any():
                 return True
-            lo, hi, clo, chi = lo[open_], hi[open_], clo[open_], chi[open_]
-            k = np.maximum(2, np.minimum(8, np.ceil(total * (hi - lo) / self.resolution))).astype(int)
-            km = int(k.max())
-            frac = np.arange(1, km)[None, :] / k[:, None]  # interior split points per interval
-            valid = frac < 1.0 - 1e-12
-            tm = (lo[:, None] + (hi - lo)[:, None] * frac)[valid]
-            cm = self._certify_states(qa + (qb - qa) * tm[:, None], ctx, stats)
+            lo, hi, clo, chi, disp = lo[open_], hi[open_], clo[open_], chi[open_], disp[open_]
+            k = np.clip(np.ceil(disp / self.resolution), 2, 8).astype(int)
+            idx = np.repeat(np.arange(len(k)), k)  # sub-interval -> parent
+            j = np.arange(len(idx)) - np.repeat(np.cumsum(k) - k, k)  # 0 … k−1 within the parent
+            f0 = (j / k[idx])[:, None]
+            f1 = ((j + 1) / k[idx])[:, None]
+            new_lo = lo[idx] + (hi - lo)[idx] * f0
+            new_hi = lo[idx] + (hi - lo)[idx] * f1
+            interior = j >= 1
+            cm = self._certify_states(new_lo[interior], ctx, stats)
             if cm is None:
                 return False
-            # rebuild the sub-intervals of every open interval
-            grid = np.full(valid.shape, np.nan)
-            grid[valid] = tm
-            cgrid = np.full(valid.shape, np.nan)
-            cgrid[valid] = cm
-            nlo, nhi, nclo, nchi = [], [], [], []
-            for i in range(len(lo)):
-                pts = np.concatenate([[lo[i]], grid[i][valid[i]], [hi[i]]])
-                cs = np.concatenate([[clo[i]], cgrid[i][valid[i]], [chi[i]]])
-                nlo.append(pts[:-1]); nhi.append(pts[1:]); nclo.append(cs[:-1]); nchi.append(cs[1:])
-            lo, hi, clo, chi = (np.concatenate(v) for v in (nlo, nhi, nclo, nchi))
+            c_lo = clo[idx].copy()
+            c_lo[interior] = cm
+            c_hi = chi[idx].copy()
+            nxt = np.nonzero(j < k[idx] - 1)[0]  # sub-interval end = next sub-interval's start
+            c_hi[nxt] = c_lo[nxt + 1]
+            lo, hi, clo, chi = new_lo, new_hi, c_lo, c_hi
         return True
 
     def _certify_states(self, Q: np.ndarray, ctx: CheckContext, stats, skip_first: bool = False) -> np.ndarray | None:
@@ -461,21 +467,14 @@ class CollisionWorld:
             c[need] = self.eff_margin
         return c
 
-    def _check_ordered(self, Q: np.ndarray, ctx, stats, first: int = 16) -> bool:
-        start, batch = 0, first
-        while start < len(Q):
-            if self.check_states(Q[start : start + batch], ctx, stats).any():
-                return False
-            start += batch
-            batch *= 4
-        return True
-
     def check_path(self, path: np.ndarray, ctx: CheckContext | None = None, stats: CheckStats | None = None) -> bool:
         """True when every state and edge of the polyline ``path`` (n, 6) is free (its ends included)."""
-        Q = self.densify(path, ctx)
+        path = np.atleast_2d(np.asarray(path, dtype=float))
         if stats is not None:
-            stats.edges += max(1, len(np.atleast_2d(path)) - 1)
-        return self._check_ordered(Q[_coarse_to_fine_order(len(Q))], ctx, stats, first=32)
+            stats.edges += max(1, len(path) - 1)
+        if len(path) == 1:
+            return self.is_free(path[0], ctx, stats)
+        return self._certify_polyline(path, ctx or CheckContext(), stats, skip_first=False)
 
     def densify(self, path: np.ndarray, ctx: CheckContext | None = None) -> np.ndarray:
         """(m, 6) states along the polyline ``path`` (n, 6), spaced by the displacement bound (ends included)."""

@@ -1,0 +1,79 @@
+"""End-to-end harvests on small scenes: every fruit accounted for, summary consistent with the log."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from uncle_exec.cli import main
+from uncle_exec.harvest import FruitRecord, HarvestSettings, _summarise, order_nearest_first, run_harvest
+from uncle_exec.world import load_scenario
+
+
+def small_scenario(n: int = 3):
+    sc = load_scenario("greenhouse")
+    sc.fruit.count = n
+    return sc
+
+
+def test_order_nearest_first_by_distance_then_id():
+    tcp = np.zeros(3)
+    cents = {3: np.array([0.3, 0, 0]), 1: np.array([0.1, 0, 0]), 2: np.array([0, 0.1, 0]), 0: np.array([0, 0, 0.5])}
+    assert order_nearest_first(tcp, cents) == [1, 2, 3, 0]
+
+
+def test_summary_counts_each_fruit_once_by_its_last_record():
+    recs = [FruitRecord(0, 0, 0, "abstain", "r"), FruitRecord(1, 0, 1, "success", "ok", attempted=True, robot_time_s=4.0),
+            FruitRecord(0, 1, 0, "failed", "miss", attempted=True, obstacle_hits=[1], robot_time_s=2.0),
+            FruitRecord(2, 0, 2, "not_observed", "hidden")]
+    s = _summarise(recs, 3, 1.0)
+    assert (s.n_attempted, s.n_success, s.n_obstacle_hit_attempts) == (2, 1, 1)
+    assert s.success_rate == pytest.approx(1 / 3)
+    assert s.attempt_rate == pytest.approx(2 / 3)
+    assert s.success_over_attempts == pytest.approx(0.5)
+    assert s.obstacle_hit_rate == pytest.approx(0.5)
+    assert s.cycle_time_per_harvest_s == pytest.approx(6.0)
+
+
+@pytest.mark.slow
+def test_small_harvest_accounts_for_every_fruit_and_is_deterministic():
+    sc = small_scenario(3)
+    settings = HarvestSettings(method="centroid-completed", profile="fruit_aware", max_passes=1)
+    a = run_harvest(sc, settings, seed=5)
+    ids = {r.fruit_id for r in a.records}
+    assert ids == {0, 1, 2}
+    for r in a.records:
+        assert r.outcome in ("success", "failed", "abstain", "not_observed", "plan_failed")
+        assert r.reason
+    s = a.summary
+    assert s.n_fruit == 3
+    assert s.n_success == sum(1 for r in a.records if r.outcome == "success")
+    assert s.n_success >= 1, [(r.fruit_id, r.outcome, r.reason) for r in a.records]
+    b = run_harvest(sc, settings, seed=5)
+    assert [(r.fruit_id, r.outcome, r.obstacle_hits) for r in a.records] == \
+        [(r.fruit_id, r.outcome, r.obstacle_hits) for r in b.records]
+
+
+@pytest.mark.slow
+def test_harvest_command_writes_log_summary_and_picture(tmp_path, capsys):
+    path = tmp_path / "two.yaml"
+    import yaml
+
+    data = yaml.safe_load(open(load_scenario.__globals__["resolve_data_file"]("greenhouse", "scenarios")))
+    data["fruit"]["count"] = 2
+    path.write_text(yaml.safe_dump(data))
+    out = tmp_path / "run"
+    assert main(["harvest", str(path), "--method", "centroid-completed", "--out", str(out), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    lines = [json.loads(x) for x in (out / "harvest.jsonl").read_text().splitlines()]
+    assert {r["fruit_id"] for r in lines} == {0, 1}
+    assert doc["summary"]["n_fruit"] == 2
+    assert json.loads((out / "summary.json").read_text())["summary"] == doc["summary"]
+    assert (out / "harvest.png").stat().st_size > 10_000
+
+
+def test_harvest_command_rejects_bad_alpha(capsys):
+    assert main(["harvest", "greenhouse", "--alpha", "0.9"]) == 2
+    assert "alpha" in capsys.readouterr().err
