@@ -224,3 +224,35 @@ def test_sweep_cli_json(tmp_path, capsys):
                               "--address", "x:1"])
     with pytest.raises(UserError, match="address"):
         args.func(args)
+
+
+@pytest.mark.slow
+def test_resume_after_the_runner_process_is_killed(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    exp = _write_exp(tmp_path, name="killed", methods=["m-a"], alphas=[0.0, 0.1, 0.2], trials=2)
+    out = tmp_path / "out"
+    code = ("from uncle_exec.experiments import load_experiment\n"
+            "from uncle_exec.experiments_runner import run_sweep\n"
+            f"for _ in run_sweep(load_experiment({str(exp)!r}), out={str(out)!r}, workers=1): pass\n")
+    proc = subprocess.Popen([sys.executable, "-c", code], stderr=subprocess.DEVNULL)
+    results = out / "results.jsonl"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and proc.poll() is None:
+        if results.is_file() and results.read_text().count("\n") >= 2:
+            break
+        time.sleep(0.05)
+    assert proc.poll() is None, "the sweep finished before it could be interrupted"
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    n_before = len(latest_records(results))
+    assert 2 <= n_before < 6
+    spec = load_experiment(exp)
+    recs, st = _run(spec, out, workers=1, resume=True)
+    assert st.n_skipped == n_before and st.n_run == 6 - n_before
+    keys = [json.loads(x)["key"] for x in results.read_text().splitlines() if x.strip()]
+    assert sorted(keys) == sorted(t.key for t in expand_trials(spec))

@@ -315,6 +315,17 @@ class RobotModel:
             )
         )
 
+    def jacobian_and_fk(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(:meth:`jacobian`, :meth:`fk`) of ``q`` from one pinocchio pass."""
+        import pinocchio as pin
+
+        q = np.asarray(q, dtype=float).reshape(6)
+        J = pin.computeFrameJacobian(
+            self.pin_model, self.pin_data, q, self.tcp_frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        )
+        pin.updateFramePlacement(self.pin_model, self.pin_data, self.tcp_frame_id)
+        return np.array(J), np.array(self.pin_data.oMf[self.tcp_frame_id].homogeneous)
+
     def self_collision(self, q: np.ndarray) -> bool:
         """True when ``q`` (6,) puts two non-adjacent links of the arm+gripper in contact (coal)."""
         import pinocchio as pin

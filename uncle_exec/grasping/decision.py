@@ -159,6 +159,10 @@ def decide(
     arts = DecisionArtifacts(partial=partial) if keep_artifacts else None
 
     if strat.completion == "none":
+        if strat.generator == "centroid":
+            g = centroid_grasp(partial, frontal, params.contact_radius)
+            res = evaluate_cloud(partial, frontal, _Fixed(g), params, rng, False, partial_view=True)
+            return _single_cloud_decision(fid, name, res, None, alpha, timings, t_start, arts)
         res = evaluate_cloud(partial, frontal, gen, params, rng, strat.geometric, partial_view=True)
         return _single_cloud_decision(fid, name, res, None, alpha, timings, t_start, arts)
 

@@ -44,6 +44,13 @@ STRATEGIES: dict[str, Strategy] = {
         Strategy("uncle-grasp", "UNCLE-Grasp", "mc", "sampler", True, True),
     )
 }
+"""The six strategies of the paper's ablation table."""
+
+EXTRA_STRATEGIES: dict[str, Strategy] = {
+    # the baseline grasp of the paper's fruit-aware planning table: centroid of the partial cloud
+    "centroid-partial": Strategy("centroid-partial", "Centroid (Partial)", "none", "centroid", False, False),
+}
+ALL_STRATEGIES: dict[str, Strategy] = {**STRATEGIES, **EXTRA_STRATEGIES}
 
 
 def _key(name: str) -> str:
@@ -51,7 +58,7 @@ def _key(name: str) -> str:
 
 
 _ALIASES: dict[str, str] = {}
-for _s in STRATEGIES.values():
+for _s in ALL_STRATEGIES.values():
     _ALIASES[_key(_s.name)] = _s.name
     _ALIASES[_key(_s.paper_name)] = _s.name
     _ALIASES[_key(_s.paper_name.replace("+Geometric", "+Geom"))] = _s.name
@@ -68,6 +75,6 @@ def resolve_strategy(name: str) -> Strategy:
     """
     key = _key(str(name))
     if key not in _ALIASES:
-        choices = ", ".join(f"{s.name} ({s.paper_name!r})" for s in STRATEGIES.values())
+        choices = ", ".join(f"{s.name} ({s.paper_name!r})" for s in ALL_STRATEGIES.values())
         raise UserError(f"unknown grasp method {name!r}; choose one of: {choices}")
-    return STRATEGIES[_ALIASES[key]]
+    return ALL_STRATEGIES[_ALIASES[key]]

@@ -31,6 +31,7 @@ from .obstacles import ObstacleSet, bounding_radius, coal_shape, validate_spec
 log = logging.getLogger(__name__)
 
 FINGER_GEOMS = ("finger_left", "finger_right")
+CLEARANCE_CAP = 0.05  # m: clearances are computed up to this (more is never needed to certify a step)
 
 
 @dataclass(frozen=True)
@@ -187,6 +188,12 @@ class CollisionWorld:
         self._req.security_margin = self.eff_margin
         self._coal = coal
         self._ignore_cache: dict[tuple, np.ndarray] = {}
+        # exact self-check keeps `resolution` between links (both may move resolution / 2 per step)
+        import pinocchio as pin
+
+        self._gdata = pin.GeometryData(robot.geom_model)
+        for req in self._gdata.collisionRequests:
+            req.security_margin = self.resolution
 
     # ------------------------------------------------------------------ states
     def tcp_poses(self, frames: np.ndarray) -> np.ndarray:
@@ -309,19 +316,19 @@ class CollisionWorld:
         geo, pad = self.geo, self.resolution / 2.0
         Cg = geo.prim_bounds.world_centres(frames[idx])
         diff = Cg[:, geo.gpair_a] - Cg[:, geo.gpair_b]
-        lim1 = (geo.prim_bounds.radius[geo.gpair_a] + geo.prim_bounds.radius[geo.gpair_b] + pad) ** 2
+        lim1 = (geo.prim_bounds.radius[geo.gpair_a] + geo.prim_bounds.radius[geo.gpair_b] + 2.0 * pad) ** 2
         idx = idx[np.any(np.einsum("npk,npk->np", diff, diff) < lim1, axis=1)]
         if len(idx) == 0:
             return hit
         C = geo.all_spheres.world_centres(frames[idx])
         r = geo.all_spheres.radius
         diff = C[:, geo.self_a] - C[:, geo.self_b]
-        lim2 = (r[geo.self_a] + r[geo.self_b] + pad) ** 2
+        lim2 = (r[geo.self_a] + r[geo.self_b] + 2.0 * pad) ** 2
         rm = self.robot
         for k in idx[np.any(np.einsum("npk,npk->np", diff, diff) < lim2, axis=1)]:
             if stats is not None:
                 stats.narrow += 1
-            if pin.computeCollisions(rm.pin_model, rm.pin_data, rm.geom_model, rm.geom_data, Q[k], True):
+            if pin.computeCollisions(rm.pin_model, rm.pin_data, rm.geom_model, self._gdata, Q[k], True):
                 hit[k] = True
         return hit
 
@@ -369,11 +376,17 @@ class CollisionWorld:
         if ctx.attached_radius is not None:
             L = np.concatenate([L, self.tcp_poses(frames)[:, None, :3, 3]], axis=1)
             Lr = np.append(Lr, ctx.attached_radius)
-        c = np.full(n, np.inf)
+        c = np.full(n, CLEARANCE_CAP)
         if self.obstacles:
-            d = self.obs_set.all_bounds(L.reshape(-1, 3)).reshape(n, len(Lr), -1) - Lr[None, :, None]
-            d[:, self._prim_ignored(ctx)] = np.inf
-            c = d.min(axis=(1, 2))
+            # only pairs whose bounding spheres come within the cap; the rest are ≥ cap apart
+            diff = L[:, :, None, :] - self.obs_centres[None, None]
+            reach = Lr[:, None] + self.obs_radii[None, :] + CLEARANCE_CAP
+            near = np.einsum("npmk,npmk->npm", diff, diff) < (reach * reach)[None]
+            near &= ~self._prim_ignored(ctx)[None]
+            ns, ps, ms = np.nonzero(near)
+            if len(ns):
+                d = self.obs_set.pair_bounds(L[ns, ps], ms) - Lr[ps]
+                np.minimum.at(c, ns, d)
         if len(geo.gpair_a):
             Cg = geo.prim_bounds.world_centres(frames)
             diff = Cg[:, geo.gpair_a] - Cg[:, geo.gpair_b]

@@ -63,11 +63,11 @@ def dls(robot: RobotModel, T_target: np.ndarray, q0: np.ndarray, max_iterations:
     q = np.array(q0, dtype=float)
     lam2 = damping**2
     for _ in range(max_iterations):
-        e = _pose_error(robot.fk(q), T_target)
+        J, T = robot.jacobian_and_fk(q)
+        e = _pose_error(T, T_target)
         ep, er = float(np.linalg.norm(e[:3])), float(np.linalg.norm(e[3:]))
         if ep < pos_tol and er < rot_tol:
             return q, ep, er, True
-        J = robot.jacobian(q)
         dq = J.T @ np.linalg.solve(J @ J.T + lam2 * np.eye(6), e)
         s = np.abs(dq).max()
         if s > max_step:

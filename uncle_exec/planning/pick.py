@@ -191,7 +191,8 @@ def cartesian_line(robot: RobotModel, q0: np.ndarray, T_base_a: np.ndarray, T_ba
     for k in range(1, n + 1):
         T = T_base_b.copy()
         T[:3, 3] = pa + (pb - pa) * k / n
-        q, ep, er, ok = dls(robot, T, qs[-1], max_iterations=50)
+        guess = qs[-1] if len(qs) < 2 else 2.0 * qs[-1] - qs[-2]  # extrapolate along the line
+        q, ep, er, ok = dls(robot, T, guess, max_iterations=50)
         if not ok:
             return None, f"no IK at {k}/{n} of the line ({ep * 1000:.1f} mm off)"
         if np.abs(q - qs[-1]).max() > 0.25:
