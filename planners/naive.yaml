@@ -6,6 +6,7 @@ range: 0.0               # rad; 0 = OMPL default
 time_budget: 1.0         # s per query (IK + planning + checks)
 simplify_time: 0.05      # s
 try_straight_line: true
+via_samples: 24          # two-edge detours through random free configurations, before OMPL
 motion_resolution: 0.002 # m: no robot point moves more than this between checked states
 margin: 0.002            # m kept from every modelled obstacle
 clearance: 0.005         # m inflation of fruit obstacles

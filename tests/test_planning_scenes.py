@@ -76,22 +76,26 @@ def test_fruit_aware_avoids_a_neighbour_that_the_naive_plan_hits(robot, client):
     arm = robot.load_pybullet(client, T_WB, visual=False)
     bodies = {"fruit_0": _ball_body(client, target, FRUIT_R), "fruit_1": _ball_body(client, neighbour, FRUIT_R)}
     plans = {}
-    for name in ("naive", "fruit_aware"):
-        prof = load_profile(name)
+    for name in ("naive", "fruit_aware", "fruit_aware_ompl"):
+        prof = load_profile(name.replace("_ompl", ""))
+        if name.endswith("_ompl"):
+            prof.via_samples = 0  # straight line, then OMPL RRTConnect with the dense motion validator
         obstacles = [fruit_obstacles_from_cloud(_sphere_cloud(c, FRUIT_R, seed=i), i, prof.obstacle_representation,
                                                 prof.clearance) for i, c in enumerate((target, neighbour))]
         scene = PlanningScene(robot, T_WB, obstacles, q_start)
         plan = plan_pick(scene, 0, g, prof)
         assert isinstance(plan, PickPlan), plan
         plans[name] = plan
-    naive, aware = plans["naive"], plans["fruit_aware"]
+    naive = plans["naive"]
     assert naive.method == "straight"  # the naive planner sees nothing in the way
-    assert aware.method != "straight"  # the fruit-aware one has to go around
+    assert plans["fruit_aware"].method == "via"  # the fruit-aware one has to go around
+    assert plans["fruit_aware_ompl"].method == "RRTConnect"
     rep_naive = recheck_plan(robot, arm, naive, bodies, target="fruit_0")
-    rep_aware = recheck_plan(robot, arm, aware, bodies, target="fruit_0")
     assert any(c.body == "fruit_1" and c.segment == "transit" for c in rep_naive.contacts)
-    assert rep_aware.ok, rep_aware.contacts[:3]
-    assert rep_aware.min_distance["fruit_1"] > 0.0
+    for name in ("fruit_aware", "fruit_aware_ompl"):
+        rep = recheck_plan(robot, arm, plans[name], bodies, target="fruit_0")
+        assert rep.ok, (name, rep.contacts[:3])
+        assert rep.min_distance["fruit_1"] > 0.0
 
 
 def test_plans_in_the_greenhouse_pass_a_dense_pybullet_recheck(robot):

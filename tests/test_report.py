@@ -20,6 +20,7 @@ def _fruit(outcome, attempted, hits=(), u=None, t=None):
 
 
 def _rec(method, alpha, idx, fruit, status="ok"):
+    fruit = [dict(f, fruit_id=i) for i, f in enumerate(fruit)]
     n_att = sum(f["attempted"] for f in fruit)
     n_succ = sum(f["outcome"] == "success" for f in fruit)
     key = f"crafted/{method}/a{alpha:.2f}/t{idx:03d}"
@@ -98,7 +99,7 @@ def test_hits_uncertainty_timing_headline(crafted):
     m, s, n = rep.uncertainty[0.0]
     assert n == 8 and m == pytest.approx(sum(u) / 8) and s == pytest.approx(_std(u))
     assert rep.uncertainty[0.4][0] == pytest.approx(0.015)
-    # 4 fruit records per trial; uncle: 4 trials → 16 records, one with decide 2.0 s
+    # 4 strawberries per trial; uncle: 4 ok trials → 16 strawberries, one with decide 2.0 s
     assert rep.timing["uncle-grasp"]["decide"] == pytest.approx(2.0 / 16)
     assert rep.timing["sampler-geom-completed"]["total"] == pytest.approx(1.5 / 20)
     h = rep.headline["per_level"]
@@ -158,6 +159,16 @@ def test_inconsistent_counts_are_skipped_with_reason(tmp_path):
     p.write_text(json.dumps(good) + "\n" + json.dumps(bad) + "\n")
     rep = build_report(p)
     assert rep.n_ok == 1 and len(rep.skipped) == 1 and "inconsistent" in rep.skipped[0]
+
+
+def test_a_fruit_hit_in_two_passes_counts_once(tmp_path):
+    fruit = [_fruit(*F, hits=[1]), _fruit(*S), _fruit(*S, hits=[0])]
+    rec = _rec("uncle-grasp", 0.0, 0, fruit)
+    rec["result"]["records"][2]["fruit_id"] = 0  # second pass on fruit 0
+    rec["result"]["summary"].update(n_fruit=2, n_attempted=2, n_success=2)
+    p = tmp_path / "results.jsonl"
+    p.write_text(json.dumps(rec) + "\n")
+    assert build_report(p).obstacle_hit["uncle-grasp"][0.0] == (pytest.approx(0.5), 2)
 
 
 def test_paper_values_shape():

@@ -57,10 +57,10 @@ def execute_trial(trial: dict[str, Any], fn_path: str) -> dict[str, Any]:
     timing = {"worker": os.getpid(), "host": socket.gethostname(), "started_unix": t0_unix}
     try:
         fn = import_trial_fn(fn_path)
-        out = fn(TrialSpec.from_dict(trial))
+        out = to_jsonable(fn(TrialSpec.from_dict(trial)))  # a dict, dataclass or pydantic model; NaN → null
         if not isinstance(out, dict):
-            raise TypeError(f"trial function returned {type(out).__name__}, expected a dict")
-        result = json.loads(json.dumps(to_jsonable(out), allow_nan=False))
+            raise TypeError(f"trial function returned {type(out).__name__}, expected a mapping")
+        result = json.loads(json.dumps(out, allow_nan=False))
         status, error, tb = "ok", None, None
     except BaseException as exc:  # noqa: BLE001 - a trial's failure is data, not a crash of the sweep
         if isinstance(exc, KeyboardInterrupt):

@@ -13,7 +13,8 @@ method × level, std with ddof = 0 as the paper's values imply):
   trials (the paper's planning table is a pooled rate);
 - completion uncertainty per level = mean ± std of ``decision.U_global`` over the fruit records of
   the MC-dropout method (``uncle-grasp``; any method with finite values when it is absent);
-- timing = per method, mean seconds per fruit record of each stage in ``timings``; total = their sum.
+- timing = per method, seconds of each stage in the fruit records' ``timings`` summed and divided by the
+  strawberries of those trials (seconds per strawberry, as the paper's timing table); total = their sum.
 """
 
 from __future__ import annotations
@@ -94,16 +95,17 @@ def trial_metrics(record: dict[str, Any]) -> TrialMetrics:
     if not (0 <= n_succ <= n_att <= n_fruit):
         raise ValueError(f"{record.get('key')}: inconsistent counts success {n_succ} / attempted {n_att} / fruit {n_fruit}")
     fruit = res.get("records") or []
-    hits, ug, stages = 0, [], defaultdict(float)
-    for fr in fruit:
+    hit_ids, ug, stages = set(), [], defaultdict(float)
+    for i, fr in enumerate(fruit):
         if fr.get("attempted") and fr.get("obstacle_hits"):
-            hits += 1
+            hit_ids.add(fr.get("fruit_id", f"#{i}"))  # a fruit counts once over repeated passes
         u = _finite((fr.get("decision") or {}).get("U_global"))
         if u is not None:
             ug.append(u)
         for k, v in (fr.get("timings") or {}).items():
             if _finite(v) is not None:
                 stages[k] += float(v)
+    hits = len(hit_ids)
     if not fruit and "n_obstacle_hit_attempts" in summ:
         hits = int(summ["n_obstacle_hit_attempts"])
     return TrialMetrics(trial["method"], float(trial["alpha"]), int(trial["trial_index"]), n_fruit, n_att, n_succ,
@@ -127,7 +129,7 @@ class Report:
     obstacle_hit: dict[str, dict[float, tuple[float, int]]]  # method → alpha → (rate, attempts)
     uncertainty: dict[float, tuple[float, float, int]]  # alpha → (mean, std, n fruit)
     uncertainty_method: str | None
-    timing: dict[str, dict[str, float]]  # method → stage → mean s per fruit (+ "total")
+    timing: dict[str, dict[str, float]]  # method → stage → s per strawberry (+ "total")
     n_ok: int
     failed: list[str]
     skipped: list[str]
@@ -241,7 +243,7 @@ def build_report(path: str | Path) -> Report:
     timing: dict[str, dict[str, float]] = {}
     for m in methods:
         ts = [t for t in ok if t.method == m]
-        n_rec = sum(t.n_records for t in ts)
+        n_rec = sum(t.n_fruit for t in ts if t.n_records)
         if not n_rec:
             continue
         stages: dict[str, float] = defaultdict(float)

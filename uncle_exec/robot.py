@@ -213,7 +213,7 @@ class RobotModel:
         }
         self._setup_collision_pairs()
         self.geom_data = pin.GeometryData(self.geom_model)
-        # Elbow up, wrist level: tool axis along +x of the base, TCP ~0.43 m ahead and 0.40 m up.
+        # Elbow up, wrist level: tool axis along +x of the base, TCP 0.44 m ahead and 0.40 m up.
         self.q_ready = np.array([0.0, 1.5, -1.0, -0.5, 0.0, 0.0])
         if self.self_collision(self.q_ready):
             raise RuntimeError("q_ready is in self-collision")

@@ -498,15 +498,3 @@ class CollisionWorld:
             n = self.edge_steps(a, b, r)
             parts.append(a + (b - a) * (np.arange(1, n + 1)[:, None] / n))
         return np.concatenate(parts, axis=0)
-
-
-def _coarse_to_fine_order(m: int) -> np.ndarray:
-    """A permutation of 0 … m−1 whose every prefix is spread evenly (bit-reversal order)."""
-    if m <= 0:
-        return np.zeros(0, dtype=int)
-    bits = max(1, int(np.ceil(np.log2(m))))
-    k = np.arange(m)
-    rev = np.zeros_like(k)
-    for b in range(bits):
-        rev |= ((k >> b) & 1) << (bits - 1 - b)
-    return np.argsort(rev, kind="stable")

@@ -51,8 +51,12 @@ def _make_planner(name: str, si, range_: float):
 def plan_joint_path(world: CollisionWorld, q_start: np.ndarray, q_goal: np.ndarray, ctx: CheckContext,
                     planner: str = "RRTConnect", time_budget: float = 1.0, simplify_time: float = 0.05,
                     range_: float = 0.0, try_straight: bool = True, seed: int = 0,
-                    stats: CheckStats | None = None) -> JointPlanResult:
-    """A collision-free joint path q_start → q_goal (both (6,)) within ``time_budget`` seconds."""
+                    stats: CheckStats | None = None, via_samples: int = 24) -> JointPlanResult:
+    """A collision-free joint path q_start → q_goal (both (6,)) within ``time_budget`` seconds.
+
+    Order: the straight line; then two-edge paths through ``via_samples`` random free configurations
+    around the midpoint (shortest first); then OMPL with the remaining budget.
+    """
     t0 = time.perf_counter()
     stats = stats if stats is not None else CheckStats()
     q_start, q_goal = np.asarray(q_start, dtype=float), np.asarray(q_goal, dtype=float)
@@ -66,11 +70,32 @@ def plan_joint_path(world: CollisionWorld, q_start: np.ndarray, q_goal: np.ndarr
                                "goal configuration collides with " + (", ".join(hits) or "joint limits"))
     if try_straight and world.check_edge(q_start, q_goal, ctx, stats):
         return JointPlanResult(np.stack([q_start, q_goal]), None, "straight", time.perf_counter() - t0)
+    if try_straight and via_samples > 0:
+        via = _via_path(world, q_start, q_goal, ctx, stats, via_samples, seed, t0 + time_budget)
+        if via is not None:
+            return JointPlanResult(via, None, "via", time.perf_counter() - t0)
     remaining = time_budget - (time.perf_counter() - t0)
     if remaining <= 0:
         return JointPlanResult(None, "timeout", planner, time.perf_counter() - t0, "budget spent before OMPL")
     path, reason, detail = _ompl(world, q_start, q_goal, ctx, planner, remaining, simplify_time, range_, seed, stats)
     return JointPlanResult(path, reason, planner, time.perf_counter() - t0, detail)
+
+
+def _via_path(world: CollisionWorld, qa: np.ndarray, qb: np.ndarray, ctx: CheckContext, stats: CheckStats,
+              n: int, seed: int, deadline: float) -> np.ndarray | None:
+    """[qa, via, qb] for the shortest free via configuration sampled around the midpoint, or None."""
+    rng = np.random.default_rng(seed)
+    lim = world.robot.limits
+    spread = np.maximum(0.25, 0.5 * np.abs(qb - qa))  # rad per joint
+    V = np.clip((qa + qb) / 2.0 + rng.normal(size=(n, 6)) * spread, lim.lower, lim.upper)
+    V = V[~world.check_states(V, ctx, stats)]
+    cost = np.abs(V - qa).sum(axis=1) + np.abs(qb - V).sum(axis=1)
+    for v in V[np.argsort(cost, kind="stable")]:
+        if time.perf_counter() > deadline:
+            return None
+        if world.check_edge(qa, v, ctx, stats) and world.check_edge(v, qb, ctx, stats):
+            return np.stack([qa, v, qb])
+    return None
 
 
 _SEEDED: list[int] = []

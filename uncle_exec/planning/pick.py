@@ -272,7 +272,8 @@ def plan_pick(scene: PlanningScene, target_fruit_id: int, grasp, profile: Planne
     t0 = time.perf_counter()
     remaining = profile.time_budget - (t0 - t_start)
     jp = plan_joint_path(world, q_start, q_pre, ctx_transit, profile.planner, remaining, profile.simplify_time,
-                         profile.range, profile.try_straight_line, profile.seed, stats)
+                         profile.range, profile.try_straight_line, profile.seed, stats,
+                         profile.via_samples)
     timings["transit"] = time.perf_counter() - t0
     if jp.path is None:
         return fail("transit", jp.reason or "no_path", jp.detail)
@@ -356,7 +357,8 @@ def plan_place(scene: PlanningScene, q_start: np.ndarray, T_world_drop: np.ndarr
         return PlanFailure("place", res.reason or "unreachable", res.detail)
     remaining = profile.time_budget - (time.perf_counter() - t_start)
     jp = plan_joint_path(world, q_start, res.q, ctx, profile.planner, remaining, profile.simplify_time,
-                         profile.range, profile.try_straight_line, profile.seed, stats)
+                         profile.range, profile.try_straight_line, profile.seed, stats,
+                         profile.via_samples)
     if jp.path is None:
         return PlanFailure("place", jp.reason or "no_path", jp.detail, checks=stats.states)
     return PathSegment("place", jp.path)

@@ -37,6 +37,8 @@ class PlannerProfile(StrictModel):
         time_budget: wall-clock budget of one ``plan_pick``/``plan_place`` query [s] (IK + OMPL + checks).
         simplify_time: part of the budget OMPL may spend simplifying [s].
         try_straight_line: try the straight joint-space line before calling OMPL.
+        via_samples: random via configurations around the midpoint tried as two-edge paths after the
+            straight line and before OMPL (0 = straight to OMPL).
         motion_resolution: largest displacement of any robot point between two checked states [m];
             the checked states keep ``motion_resolution / 2`` extra distance, so the continuous motion
             between them is collision-free too.
@@ -64,6 +66,7 @@ class PlannerProfile(StrictModel):
     time_budget: float = Field(1.0, gt=0.0, le=120.0)
     simplify_time: float = Field(0.05, ge=0.0, le=10.0)
     try_straight_line: bool = True
+    via_samples: int = Field(24, ge=0, le=1000)
     motion_resolution: float = Field(0.002, gt=0.0, le=0.05)
     margin: float = Field(0.002, ge=0.0, le=0.1)
     clearance: float = Field(0.005, ge=0.0, le=0.1)
