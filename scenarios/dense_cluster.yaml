@@ -20,7 +20,7 @@ leaves:
   per_plant: 5
 camera:
   mount: base
-  position_base: [0.10, 0.0, 0.06]
+  position_base: [0.0, 0.0, 0.35]
   target_base: [0.45, 0.0, 0.16]
 occlusion:
   alpha: 0.0

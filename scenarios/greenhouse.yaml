@@ -1,7 +1,7 @@
 # Five strawberries hanging over a tabletop gutter in front of the Z1, as in the paper's simulation
 # trials. Lengths in m, forces in N. Every key not given here takes its default (uncle_exec/world/scenario.py).
 name: greenhouse
-description: five ripe strawberries in three loose clusters over a tabletop gutter, base-mounted camera
+description: five ripe strawberries in three loose clusters over a tabletop gutter, camera on a mast above the arm base looking down at the fruit
 seed: 0
 robot:
   base_position: [0.0, 0.0, 0.75]
@@ -25,7 +25,7 @@ leaves:
   per_plant: 4
 camera:
   mount: base
-  position_base: [0.10, 0.0, 0.06]
+  position_base: [0.0, 0.0, 0.35]
   target_base: [0.45, 0.0, 0.16]
   noise: false
 occlusion:

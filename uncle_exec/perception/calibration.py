@@ -87,8 +87,8 @@ def sample_partial_views(
     rng: np.random.Generator,
     K: np.ndarray = DEFAULT_K,
     image_size: tuple[int, int] = (640, 480),
-    distance: tuple[float, float] = (0.29, 0.46),
-    elevation_deg: tuple[float, float] = (-28.0, -4.0),
+    distance: tuple[float, float] = (0.39, 0.61),
+    elevation_deg: tuple[float, float] = (11.0, 35.0),
     params: PreprocessParams = PreprocessParams(),
 ) -> list[PartialView]:
     """Render ``n`` voxelised visible views of freshly sampled strawberries.
@@ -96,7 +96,7 @@ def sample_partial_views(
     Each fruit hangs at the origin (random yaw, tilt ≤ 15°); the camera sits ``distance`` away at a
     random azimuth and an elevation in ``elevation_deg`` (positive: camera above, looking down), aimed
     at the fruit centroid with a small random offset so fruit are not always centred. The default
-    ranges are those of the shipped scenarios' base camera (below the fruit, looking up).
+    ranges are those of the shipped scenarios' mast camera (above the fruit, looking down).
     """
     from scipy.spatial.transform import Rotation
 

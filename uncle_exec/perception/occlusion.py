@@ -17,8 +17,9 @@ The paper leaves ``d`` and ``t_leaf`` open. The defaults of :class:`LeafModel` w
 (``uncle-exec perception calibrate-occlusion``) so that the removed fractions on voxelised visible
 views of the procedural strawberries match the paper's measured levels (0 %, 6.94 %, 28.83 %,
 63.12 %, 87.45 % at α = 0, 0.1, 0.2, 0.3, 0.4) with the shipped scenarios' base camera
-(0.29–0.46 m away, looking up at the hanging fruit by 4–28°): ``d = 0.055 m``, ``t_leaf = 0.030 m`` give
-0 / 5.0 / 24.7 / 64.5 / 86.0 % (std 0 / 2.4 / 8.1 / 13.4 / 9.5 %) on 200 held-out views. ``t_leaf``
+(a mast camera 0.39–0.61 m away, looking down at the hanging fruit by 11–35°): ``d = 0.060 m``,
+``t_leaf = 0.036 m`` (fitted with ``--fit`` on 200 views). The fit depends on the viewing geometry: for a camera
+below the fruit looking up, ``d = 0.055 m``, ``t_leaf = 0.030 m`` fit best; re-fit when the camera moves. ``t_leaf``
 is close to the fruit width, so at large α the leaf reaches nearly through the fruit.
 """
 
@@ -56,8 +57,8 @@ class LeafModel:
         alpha_max: the largest occlusion level (paper: 0.4); minor semi-axis ``b = α_max·a``.
     """
 
-    d: float = 0.055
-    t_leaf: float = 0.030
+    d: float = 0.060
+    t_leaf: float = 0.036
     alpha_max: float = 0.4
 
     def __post_init__(self) -> None:

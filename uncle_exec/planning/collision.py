@@ -32,6 +32,7 @@ log = logging.getLogger(__name__)
 
 FINGER_GEOMS = ("finger_left", "finger_right")
 CLEARANCE_CAP = 0.05  # m: clearances are computed up to this (more is never needed to certify a step)
+CLEARANCE_REFINE = 0.01  # m: below this a primitive's bounding-sphere clearance is refined with its spheres
 
 
 @dataclass(frozen=True)
@@ -386,6 +387,16 @@ class CollisionWorld:
             ns, ps, ms = np.nonzero(near)
             if len(ns):
                 d = self.obs_set.pair_bounds(L[ns, ps], ms) - Lr[ps]
+                fine = np.nonzero((d < CLEARANCE_REFINE) & (ps < len(geo.link_bounds.radius)))[0]
+                if len(fine):  # tighter: the primitive's covering spheres instead of its bounding sphere
+                    sph = geo.joint_sph[ps[fine]]  # (F, kmax), −1 padded
+                    rows, cols = np.nonzero(sph >= 0)
+                    si = sph[rows, cols]
+                    C = geo.spheres.world_centres(frames)
+                    ds = self.obs_set.pair_bounds(C[ns[fine][rows], si], ms[fine][rows]) - geo.spheres.radius[si]
+                    dmin = np.full(len(fine), np.inf)
+                    np.minimum.at(dmin, rows, ds)
+                    d[fine] = np.maximum(d[fine], dmin)
                 np.minimum.at(c, ns, d)
         if len(geo.gpair_a):
             Cg = geo.prim_bounds.world_centres(frames)

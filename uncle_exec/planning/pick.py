@@ -24,7 +24,8 @@ import numpy as np
 from ..geometry import ObstacleSpec, invert_pose, make_pose
 from ..robot import RobotModel
 from .collision import CheckContext, CheckStats, CollisionWorld
-from .ik import dls, solve_ik
+from .cartesian import cartesian_line
+from .ik import solve_ik
 from .joint_planner import plan_joint_path
 from .obstacles import ObstacleError
 from .profile import PlannerProfile, load_profile
@@ -176,29 +177,6 @@ def _world_for(scene: PlanningScene, profile: PlannerProfile, target_fruit_id: i
     world = CollisionWorld(scene.robot, specs, scene.T_world_base, profile.margin, profile.motion_resolution,
                            finger_width=opening)
     return world, target_name
-
-
-def cartesian_line(robot: RobotModel, q0: np.ndarray, T_base_a: np.ndarray, T_base_b: np.ndarray,
-                   step: float) -> tuple[np.ndarray | None, str]:
-    """Joint waypoints (n, 6) following the straight TCP line a → b (rotation of b kept), from ``q0``.
-
-    ``q0`` must put the TCP at ``T_base_a``. Returns (None, reason) when a waypoint has no IK
-    solution or the arm would jump (> 0.25 rad on a joint between waypoints).
-    """
-    pa, pb = T_base_a[:3, 3], T_base_b[:3, 3]
-    n = max(1, int(np.ceil(np.linalg.norm(pb - pa) / step)))
-    qs = [np.asarray(q0, dtype=float)]
-    for k in range(1, n + 1):
-        T = T_base_b.copy()
-        T[:3, 3] = pa + (pb - pa) * k / n
-        guess = qs[-1] if len(qs) < 2 else 2.0 * qs[-1] - qs[-2]  # extrapolate along the line
-        q, ep, er, ok = dls(robot, T, guess, max_iterations=50)
-        if not ok:
-            return None, f"no IK at {k}/{n} of the line ({ep * 1000:.1f} mm off)"
-        if np.abs(q - qs[-1]).max() > 0.25:
-            return None, f"the arm would jump {np.abs(q - qs[-1]).max():.2f} rad at {k}/{n} of the line"
-        qs.append(q)
-    return np.array(qs), ""
 
 
 def plan_pick(scene: PlanningScene, target_fruit_id: int, grasp, profile: PlannerProfile | str = "fruit_aware"

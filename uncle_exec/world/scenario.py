@@ -112,7 +112,7 @@ class CameraSection(StrictModel):
     cy: float | None = None
     near: float = Field(0.1, gt=0.0)
     far: float = Field(3.0, gt=0.0)
-    position_base: Vec3 = (0.10, 0.0, 0.06)
+    position_base: Vec3 = (0.0, 0.0, 0.35)
     target_base: Vec3 = (0.45, 0.0, 0.16)
     wrist_offset: Vec3 = (0.0, -0.06, -0.08)
     noise: bool = Field(False, description="apply the depth noise model in perception")
