@@ -59,6 +59,12 @@
   </joint>
 
   <link name="finger_left">
+    <!-- silicone finger pads: lateral friction 1.2 (PyBullet multiplies it by the fruit's 0.8 -> 0.96), so
+         the 10 N jaws hold a fruit against the 5-9 N peduncle pull with a margin of about two -->
+    <contact>
+      <lateral_friction value="1.2"/>
+      <spinning_friction value="0.002"/>
+    </contact>
     <visual>
       <origin rpy="0 0 0" xyz="-0.004 0 0.0325"/>
       <geometry><box size="0.008 0.020 0.065"/></geometry>
@@ -85,6 +91,12 @@
   </joint>
 
   <link name="finger_right">
+    <!-- silicone finger pads: lateral friction 1.2 (PyBullet multiplies it by the fruit's 0.8 -> 0.96), so
+         the 10 N jaws hold a fruit against the 5-9 N peduncle pull with a margin of about two -->
+    <contact>
+      <lateral_friction value="1.2"/>
+      <spinning_friction value="0.002"/>
+    </contact>
     <visual>
       <origin rpy="0 0 0" xyz="0.004 0 0.0325"/>
       <geometry><box size="0.008 0.020 0.065"/></geometry>

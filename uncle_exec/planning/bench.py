@@ -20,6 +20,8 @@ def register_bench(sub) -> None:
     p.add_argument("--seeds", type=int, default=8, help="layouts per scenario (seeds 0 … N−1, default 8)")
     p.add_argument("--profiles", nargs="+", default=["fruit_aware", "naive"], help="planner profiles")
     p.add_argument("--pitches", type=float, nargs="+", default=[0.35], help="approach tilts [rad], one query each")
+    p.add_argument("--recheck", action="store_true",
+                   help="re-check every plan with PyBullet (1 mm TCP steps): neighbour-fruit hit rate")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.set_defaults(func=run)
 
@@ -71,6 +73,22 @@ def _checker_speed(world, scene, profile, n: int = 256, repeats: int = 20) -> di
             "agreement_with_coal_only": agree, "colliding_fraction": float(flags.mean()), "obstacles": len(specs)}
 
 
+def _recheck(world, plan, prof, fid: int, s: dict) -> None:
+    """Count plans touching a neighbouring fruit, and plans touching any obstacle the profile models."""
+    from .verify import recheck_plan
+    from .world_scene import body_labels
+
+    bodies = body_labels(world, ("static", "stem", "fruit"))
+    bodies.pop(f"peduncle_{fid}", None)
+    rep = recheck_plan(world.robot, world.arm, plan, bodies, target=f"fruit_{fid}")
+    fruit_hit = any(c.body.startswith("fruit_") for c in rep.contacts)
+    modelled = any(prof.models_kind("fruit" if c.body.startswith("fruit_") else "static") for c in rep.contacts
+                   if not c.body.startswith("fruit_") or prof.models_kind("fruit"))
+    s["rechecked"] = s.get("rechecked", 0) + 1
+    s["fruit_hits"] = s.get("fruit_hits", 0) + fruit_hit
+    s["modelled_contacts"] = s.get("modelled_contacts", 0) + modelled
+
+
 def run(args) -> int:
     from ..world.scene import World
     from .pick import PlanFailure, plan_pick
@@ -96,6 +114,9 @@ def run(args) -> int:
                         plan = plan_pick(scene, f.fruit_id, g, prof)
                         dt = time.perf_counter() - t0
                         s = per[prof.name]
+                        sc_ok = s.setdefault("by_scenario", {}).setdefault(world.scenario.name, [0, 0])
+                        sc_ok[1] += 1
+                        sc_ok[0] += not isinstance(plan, PlanFailure)
                         s["n"] += 1
                         s["t"].append(dt)
                         s["states"] += plan.checks
@@ -104,6 +125,8 @@ def run(args) -> int:
                         else:
                             s["ok"] += 1
                             s["methods"][plan.method] += 1
+                            if args.recheck:
+                                _recheck(world, plan, prof, f.fruit_id, s)
         finally:
             world.close()
     rows, result = [], {"profiles": {}, "checker": checker, "scenarios": args.scenarios, "seeds": args.seeds}
@@ -114,6 +137,10 @@ def run(args) -> int:
             "p95_ms": float(np.percentile(t, 95) * 1000), "max_ms": float(t.max() * 1000),
             "states_checked": s["states"], "states_per_s_overall": s["states"] / max(t.sum(), 1e-9),
             "transit_methods": dict(s["methods"]), "failures": dict(s["reasons"].most_common()),
+            "rechecked": s.get("rechecked", 0),
+            "neighbour_fruit_hit_rate": s.get("fruit_hits", 0) / max(1, s.get("rechecked", 0)),
+            "plans_touching_a_modelled_obstacle": s.get("modelled_contacts", 0),
+            "success_by_scenario": {k: v[0] / max(1, v[1]) for k, v in s.get("by_scenario", {}).items()},
         }
         result["profiles"][name] = entry
         rows.append([name, entry["queries"], entry["success_rate"], entry["median_ms"], entry["p95_ms"],

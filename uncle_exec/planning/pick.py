@@ -233,7 +233,8 @@ def plan_pick(scene: PlanningScene, target_fruit_id: int, grasp, profile: Planne
         if roll != 0.0 and abs(T_try[2, 0]) > profile.max_jaw_vertical:
             continue
         poses = {k: T_bw @ v for k, v in grasp_poses(T_try, profile).items()}
-        got = _grasp_side(robot, world, poses, q_start, profile, ctx_transit, ctx_approach, ctx_held, stats, timings)
+        got = _grasp_side(robot, world, poses, q_start, profile, ctx_transit, ctx_approach, ctx_held, stats, timings,
+                          diagnose=first_failure is None)
         if len(got) == 2:  # (q_pre, segments); failures are (stage, reason, detail)
             q_pre, segs = got
             T_grasp = T_try
@@ -272,8 +273,10 @@ def _roll(angle: float) -> np.ndarray:
     return T
 
 
-def _grasp_side(robot, world, poses, q_start, profile, ctx_transit, ctx_approach, ctx_held, stats, timings):
-    """IK for the pre-grasp and the three straight lines; ((q_pre, segments) | (stage, reason, detail))."""
+def _grasp_side(robot, world, poses, q_start, profile, ctx_transit, ctx_approach, ctx_held, stats, timings,
+                diagnose: bool = True):
+    """IK for the pre-grasp and the three straight lines; ((q_pre, segments) | (stage, reason, detail)).
+    ``diagnose``: name the obstacles a blocked line hits (costs a few more checks)."""
     t_start = time.perf_counter()
     ik = profile.ik
     rng = np.random.default_rng(profile.seed)
@@ -295,6 +298,8 @@ def _grasp_side(robot, world, poses, q_start, profile, ctx_transit, ctx_approach
         timings[name] = timings.get(name, 0.0) + time.perf_counter() - t0
         if path is None:
             return (name, "unreachable", why)
+        if not ok and not diagnose:
+            return (name, "in_collision", "")
         if not ok:
             dense = world.densify(path, ctx)
             bad = world.first_collision(dense, ctx)
