@@ -22,6 +22,7 @@ from uncle_exec.experiments import (
     resolve_trial_fn,
     trial_seed,
 )
+from uncle_exec.experiments_backends import worker_env
 from uncle_exec.experiments_runner import SweepStats, count_pending, run_sweep
 
 PROBE = "uncle_exec.experiments_probe:probe_trial"
@@ -123,6 +124,7 @@ def test_local_sweep_records_every_trial(local_run):
         s = rec["result"]["summary"]
         assert s["n_fruit"] == 3 and 0 <= s["n_success"] <= s["n_attempted"] <= 3
         assert len(rec["result"]["fruit_z"]) == 3
+        assert rec["result"]["omp_threads"] == worker_env()["OMP_NUM_THREADS"]  # single-threaded workers
         assert set(rec["timing"]) >= {"wall_s", "worker", "backend"}
     # same seed ⇒ same scene for both methods at a level: the settled fruit heights agree
     a = on_disk["small/m-a/a0.00/t001"]["result"]["fruit_z"]
@@ -147,6 +149,7 @@ def test_ray_backend_gives_identical_records(local_run, tmp_path):
     assert st.n_ok == 8
     ray_recs = latest_records(tmp_path / "ray" / "results.jsonl")
     assert {r["timing"]["backend"] for r in ray_recs.values()} == {"ray"}
+    assert {r["result"]["omp_threads"] for r in ray_recs.values()} == {worker_env()["OMP_NUM_THREADS"]}
     assert comparable(ray_recs) == comparable(latest_records(out / "results.jsonl"))
 
 

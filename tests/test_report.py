@@ -47,7 +47,7 @@ def crafted(tmp_path):
         _rec("uncle-grasp", 0.4, 0, [_fruit(*S, u=0.01), _fruit(*S, u=0.01), _fruit(*S, u=0.01), _fruit(*A, u=0.01)]),
         _rec("uncle-grasp", 0.4, 1, [_fruit(*S, u=0.02), _fruit(*S, u=0.02), _fruit(*F, u=0.02), _fruit(*A, u=0.02)]),
         # baseline α=0: trials 4/4 attempts, 2 and 3 successes; a third trial first failed then superseded
-        _rec("sampler-geom-completed", 0.0, 0, [_fruit(*S, t={"decide": 1.0, "plan": 0.5}), _fruit(*S), _fruit(*F),
+        _rec("sampler-geom-completed", 0.0, 0, [_fruit(*S, t={"decide": 1.0, "decide.eps": 0.7, "plan": 0.5}), _fruit(*S), _fruit(*F),
                                                 _fruit(*F, hits=[1, 2])]),
         _rec("sampler-geom-completed", 0.0, 1, [_fruit(*S), _fruit(*S), _fruit(*S), _fruit(*F)]),
         _rec("sampler-geom-completed", 0.0, 2, [], status="error"),
@@ -101,7 +101,8 @@ def test_hits_uncertainty_timing_headline(crafted):
     assert rep.uncertainty[0.4][0] == pytest.approx(0.015)
     # 4 strawberries per trial; uncle: 4 ok trials → 16 strawberries, one with decide 2.0 s
     assert rep.timing["uncle-grasp"]["decide"] == pytest.approx(2.0 / 16)
-    assert rep.timing["sampler-geom-completed"]["total"] == pytest.approx(1.5 / 20)
+    assert rep.timing["sampler-geom-completed"]["total"] == pytest.approx(1.5 / 20)  # the sub-stage is not added
+    assert rep.timing["sampler-geom-completed"]["decide.eps"] == pytest.approx(0.7 / 20)
     h = rep.headline["per_level"]
     # α=0: uncle 0.5 < baseline 7/12 → not highest; α=0.4: 5/6 > 1/4 and attempt rate 0.75 < 1.0
     assert h["0"]["soa_highest"] is False and h["0"]["best_other_soa"] == pytest.approx(7 / 12)

@@ -29,7 +29,7 @@ fruit: ``outcome``, ``attempted``, ``obstacle_hits``, ``decision`` {U_global, ep
 
 Wall-clock rule. Anything that depends on the clock or on where a trial ran must live under a key
 listed in :data:`WALL_CLOCK_KEYS` (the runner's own ``timing``; the harvest's ``timings``,
-``wall_time_s``, ``stage_seconds``). :func:`comparable` drops those keys at every depth; what is left
+``wall_time_s``, ``stage_seconds`` and the stages' ``seconds``). :func:`comparable` drops those keys at every depth; what is left
 is identical for the same experiment whichever backend, worker count or order ran it.
 """
 
@@ -54,7 +54,7 @@ from .paths import resolve_data_file
 DEFAULT_TRIAL_FN = "uncle_exec.harvest:run_trial"
 ALPHA_MAX = 0.4  # the paper's largest synthetic occlusion level
 STATUSES = ("ok", "error", "timeout", "crashed")
-WALL_CLOCK_KEYS = frozenset({"timing", "timings", "wall_time_s", "stage_seconds"})
+WALL_CLOCK_KEYS = frozenset({"timing", "timings", "wall_time_s", "stage_seconds", "seconds"})
 TrialFn = Callable[["TrialSpec"], dict]
 
 

@@ -34,6 +34,24 @@ from .errors import UserError
 
 log = logging.getLogger(__name__)
 TRACEBACK_LINES = 15
+#: set in every worker (unless already set in the environment): one compute thread per trial. Multi-threaded
+#: BLAS / OpenMP reductions (numpy, open3d) sum in a run-dependent order, and the last-bit differences grow
+#: through grasp ranking and physics into different outcomes; single-threaded workers give the same record
+#: for the same trial every time (checked on the harvest loop), and N workers do not oversubscribe N cores.
+WORKER_ENV = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "NUMEXPR_NUM_THREADS": "1"}
+
+
+def worker_env() -> dict[str, str]:
+    """:data:`WORKER_ENV` with any value the user set explicitly kept."""
+    return {k: os.environ.get(k, v) for k, v in WORKER_ENV.items()}
+
+
+def _single_thread_torch() -> None:
+    import sys
+
+    torch = sys.modules.get("torch")
+    if torch is not None and int(os.environ.get("OMP_NUM_THREADS", "0") or 0) == 1:
+        torch.set_num_threads(1)
 
 
 def _tail(text: str, n: int = TRACEBACK_LINES) -> str:
@@ -57,6 +75,7 @@ def execute_trial(trial: dict[str, Any], fn_path: str) -> dict[str, Any]:
     timing = {"worker": os.getpid(), "host": socket.gethostname(), "started_unix": t0_unix}
     try:
         fn = import_trial_fn(fn_path)
+        _single_thread_torch()
         out = to_jsonable(fn(TrialSpec.from_dict(trial)))  # a dict, dataclass or pydantic model; NaN → null
         if not isinstance(out, dict):
             raise TypeError(f"trial function returned {type(out).__name__}, expected a mapping")
@@ -138,7 +157,16 @@ class LocalBackend:
     def _spawn(self) -> _Worker:
         parent, child = self._ctx.Pipe(duplex=True)
         proc = self._ctx.Process(target=_worker_main, args=(child, self.fn_path, self.tasks_per_worker), daemon=True)
-        proc.start()
+        saved = {k: os.environ.get(k) for k in WORKER_ENV}
+        os.environ.update(worker_env())  # a spawned child copies the environment at start
+        try:
+            proc.start()
+        finally:
+            for k, v in saved.items():
+                if v is None:
+                    os.environ.pop(k, None)
+                else:
+                    os.environ[k] = v
         child.close()
         w = _Worker(proc, parent)
         self._workers.append(w)
@@ -231,7 +259,8 @@ class RayBackend:
         self._ray, self.fn_path, self.timeout_s = ray, fn_path, float(timeout_s)
         self._owns = not ray.is_initialized()
         if self._owns:
-            kwargs: dict[str, Any] = dict(include_dashboard=False, log_to_driver=False, configure_logging=False)
+            kwargs: dict[str, Any] = dict(include_dashboard=False, log_to_driver=False, configure_logging=False,
+                                          runtime_env={"env_vars": worker_env()})
             if address:
                 ray.init(address=address, **kwargs)
             else:

@@ -85,4 +85,5 @@ def probe_trial(trial: TrialSpec) -> dict[str, Any]:
         "obstacle_hit_rate": sum(bool(r["obstacle_hits"]) for r in records) / n_att if n_att else None,
         "robot_time_s": 0.0, "wall_time_s": time.perf_counter() - t0, "stage_seconds": {"scene": t_build},
     }
-    return {"records": records, "summary": summary, "fruit_z": z.round(9).tolist()}
+    return {"records": records, "summary": summary, "fruit_z": z.round(9).tolist(),
+            "omp_threads": os.environ.get("OMP_NUM_THREADS")}

@@ -14,7 +14,8 @@ method × level, std with ddof = 0 as the paper's values imply):
 - completion uncertainty per level = mean ± std of ``decision.U_global`` over the fruit records of
   the MC-dropout method (``uncle-grasp``; any method with finite values when it is absent);
 - timing = per method, seconds of each stage in the fruit records' ``timings`` summed and divided by the
-  strawberries of those trials (seconds per strawberry, as the paper's timing table); total = their sum.
+  strawberries of those trials (seconds per strawberry, as the paper's timing table); total = the sum of
+  the top-level stages (a dotted name such as ``decision.epsilon`` is a part of ``decision``).
 """
 
 from __future__ import annotations
@@ -251,7 +252,8 @@ def build_report(path: str | Path) -> Report:
             for k, v in t.stage_seconds.items():
                 stages[k] += v
         timing[m] = {k: v / n_rec for k, v in sorted(stages.items())}
-        timing[m]["total"] = float(sum(stages.values()) / n_rec)
+        # dotted names ("decision.epsilon") are parts of a top-level stage: not added again
+        timing[m]["total"] = float(sum(v for k, v in stages.items() if "." not in k) / n_rec)
     return Report(methods, alphas, tables, hit, uncertainty, u_method, timing, len(ok), failed, skipped,
                   headline(tables, alphas))
 

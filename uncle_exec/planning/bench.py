@@ -82,8 +82,8 @@ def _recheck(world, plan, prof, fid: int, s: dict) -> None:
     bodies.pop(f"peduncle_{fid}", None)
     rep = recheck_plan(world.robot, world.arm, plan, bodies, target=f"fruit_{fid}")
     fruit_hit = any(c.body.startswith("fruit_") for c in rep.contacts)
-    modelled = any(prof.models_kind("fruit" if c.body.startswith("fruit_") else "static") for c in rep.contacts
-                   if not c.body.startswith("fruit_") or prof.models_kind("fruit"))
+    # static parts and stems are modelled by every profile; fruit only by fruit-aware ones
+    modelled = any(prof.models_kind("fruit") or not c.body.startswith("fruit_") for c in rep.contacts)
     s["rechecked"] = s.get("rechecked", 0) + 1
     s["fruit_hits"] = s.get("fruit_hits", 0) + fruit_hit
     s["modelled_contacts"] = s.get("modelled_contacts", 0) + modelled
