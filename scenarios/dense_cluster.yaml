@@ -1,7 +1,7 @@
 # A dense truss: eight strawberries in two clusters whose neighbours nearly touch (2 mm, about the
 # contact margin of the simulator) or hang up to 1 cm apart.
 name: dense_cluster
-description: eight strawberries in two tight clusters (2-10 mm gaps), base-mounted camera
+description: eight strawberries in two tight clusters (2-10 mm gaps), mast camera above the arm base
 seed: 0
 robot:
   base_position: [0.0, 0.0, 0.75]

@@ -27,7 +27,7 @@ PAPER = {"naive": {"success": 0.723, "hit": 0.433}, "fruit_aware": {"success": 0
 ARMS: tuple[tuple[str, str], ...] = (("partial", "naive"), ("completed", "fruit_aware"),
                                       ("partial", "fruit_aware"), ("completed", "naive"))
 METHOD_FOR_SOURCE = {"partial": "centroid-partial", "completed": "centroid-completed"}
-DEFAULT_SCENARIOS = ("greenhouse", "dense_cluster")
+DEFAULT_SCENARIOS = ("clustered",)
 
 
 def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:

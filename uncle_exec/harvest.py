@@ -301,8 +301,12 @@ class Harvester:
         backend.target_fruit_id = fid
         events: list = []
         t_exec = time.perf_counter()
-        open_width = min(robot.gripper_max_width, float(grasp.width) + 0.02)
+        # the planner modelled the fingers at plan.finger_width: open to exactly that before the transit
+        open_width = float(getattr(plan, "finger_width", 0.0)) or min(robot.gripper_max_width, float(grasp.width) + 0.01)
         backend.gripper(open_width)
+        T_exec = getattr(plan, "T_world_grasp", None)
+        if T_exec is not None:  # the planner may roll a blocked grasp about its approach axis
+            rec.plan["grasp_roll_changed"] = bool(not np.allclose(T_exec, grasp.pose, atol=1e-9))
         ok = True
         for name in ("transit", "approach"):
             report = backend.execute(trajs[name], phase=name)

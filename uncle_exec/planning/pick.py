@@ -228,24 +228,28 @@ def plan_pick(scene: PlanningScene, target_fruit_id: int, grasp, profile: Planne
 
     # 1-2. pre-grasp IK and the straight approach / lift / retreat lines, for the grasp and its rolls
     first_failure = None
-    for roll in [0.0] + [r for r in profile.approach_rolls if r != 0.0]:
+    tried: list[tuple[float, tuple]] = []
+    for roll in grasp_rolls(profile):
         T_try = T_grasp @ _roll(roll)
         if roll != 0.0 and abs(T_try[2, 0]) > profile.max_jaw_vertical:
             continue
         poses = {k: T_bw @ v for k, v in grasp_poses(T_try, profile).items()}
         got = _grasp_side(robot, world, poses, q_start, profile, ctx_transit, ctx_approach, ctx_held, stats, timings,
-                          diagnose=first_failure is None)
+                          diagnose=True)
         if len(got) == 2:  # (q_pre, segments); failures are (stage, reason, detail)
             q_pre, segs = got
             T_grasp = T_try
             break
         first_failure = first_failure or got
+        tried.append((roll, got))
         if got[1] == "timeout" or time.perf_counter() - t_start > profile.time_budget:
             return fail(got[0], "timeout", f"budget {profile.time_budget:.2f} s spent")
     else:
-        stage, reason, detail = first_failure
-        n = 1 + sum(1 for r in profile.approach_rolls if r != 0.0)
-        return fail(stage, reason, detail + (f" (and {n - 1} rolled approaches)" if n > 1 else ""))
+        # report the attempt that got furthest (pregrasp < approach < lift < retreat), and how the others ended
+        depth = {"pregrasp": 0, "approach": 1, "lift": 2, "retreat": 3}
+        roll, (stage, reason, detail) = max(tried, key=lambda rt: depth.get(rt[1][0], -1))
+        others = sorted({f"{st}:{rs}" for _, (st, rs, _) in tried})
+        return fail(stage, reason, f"{detail} (roll {roll:+.2f} rad; {len(tried)} rolls tried: {', '.join(others)})")
 
     # 3. transit to the pre-grasp
     t0 = time.perf_counter()
@@ -263,6 +267,17 @@ def plan_pick(scene: PlanningScene, target_fruit_id: int, grasp, profile: Planne
         timings=timings, checks=stats.states, narrow=stats.narrow, method=jp.method, attached_radius=attached_r,
         profile=profile.name, finger_width=world.finger_width, T_world_grasp=T_grasp,
     )
+
+
+def grasp_rolls(profile: PlannerProfile) -> list[float]:
+    """Rolls [rad] about the approach axis tried for a grasp, in order.
+
+    The parallel jaw is symmetric: a grasp and the same grasp turned by π about its approach axis
+    close on the same contacts, so π comes right after the grasp as given, and every profile roll is
+    tried on both sides. The two can need very different wrist angles (joint6 spans ±160°, not ±180°).
+    """
+    extra = [r for r in profile.approach_rolls if r != 0.0]
+    return [0.0, np.pi] + [a for r in extra for a in (r, np.pi + r)]
 
 
 def _roll(angle: float) -> np.ndarray:
