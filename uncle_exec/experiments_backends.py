@@ -247,6 +247,10 @@ def import_ray():
 class RayBackend:
     """The same trials as Ray tasks (one CPU each, no Ray-level retries: the runner retries).
 
+    At most ``workers`` tasks are in flight, so a task starts about when it is submitted; its clock
+    starts then, and the limit is ``timeout_s`` plus a 30 s allowance for worker start-up. A task past
+    it is force-cancelled (its worker killed) and reported ``timeout``; a dead worker gives ``crashed``.
+
     Args:
         address: an existing cluster (``ray://host:10001`` or ``host:6379``, or ``auto``); None starts a
             local one with ``workers`` CPUs. Remote workers need ``uncle_exec`` installed.
@@ -266,6 +270,7 @@ class RayBackend:
             else:
                 ray.init(num_cpus=max(1, int(workers)), **kwargs)
         self.capacity = max(1, int(workers))
+        self.startup_s = 30.0  # the clock starts at submission: allowance for a Ray worker to start and import
         self._remote = ray.remote(num_cpus=1, max_retries=0)(execute_trial)
         self._inflight: dict[Any, tuple[str, float, float]] = {}
 
@@ -292,7 +297,7 @@ class RayBackend:
                                           started_unix=t0_unix, wall_s=now - t0)
             done.append((task_id, payload))
         for ref, (task_id, t0, t0_unix) in list(self._inflight.items()):
-            if now - t0 > self.timeout_s:
+            if now - t0 > self.timeout_s + self.startup_s:
                 ray.cancel(ref, force=True)
                 del self._inflight[ref]
                 done.append((task_id, failure_payload("timeout", f"trial exceeded the {self.timeout_s:g} s limit",

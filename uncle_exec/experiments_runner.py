@@ -28,7 +28,7 @@ from typing import Any
 from .console import to_jsonable
 from .errors import UserError
 from .experiments import ExperimentSpec, TrialFn, TrialSpec, expand_trials, latest_records, resolve_trial_fn
-from .experiments_backends import LocalBackend, RayBackend
+from .experiments_backends import LocalBackend, RayBackend, import_ray
 
 log = logging.getLogger(__name__)
 RESULTS_FILE = "results.jsonl"
@@ -181,6 +181,8 @@ def run_sweep(spec: ExperimentSpec, out: str | Path | None = None, trial_fn: str
         raise UserError(f"--workers must be at least 1 (got {workers})")
     if address and backend != "ray":
         raise UserError("--address only applies to --backend ray")
+    if backend == "ray":
+        import_ray()  # a clear message before anything is written
     store = prepare_out(spec, out, resume, fn_path)
     trials = expand_trials(spec)
     st = stats if stats is not None else SweepStats(spec.name, backend, workers, len(trials))

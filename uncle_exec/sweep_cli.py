@@ -18,6 +18,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
     spec = load_experiment(args.experiment)
     if args.timeout is not None:
+        if not args.timeout > 0:
+            raise UserError(f"--timeout must be positive (got {args.timeout})")
         spec.timeout_s = args.timeout
     if args.workers < 1:
         raise UserError(f"--workers must be at least 1 (got {args.workers})")

@@ -227,6 +227,8 @@ class CompletionModel:
         """
         import torch
 
+        from .completion_net import cell_ids
+
         t0 = time.perf_counter()
         pts = validate_partial(partial)
         if int(k) < 1:
@@ -236,7 +238,7 @@ class CompletionModel:
             raise ValueError("MC-dropout completion needs an rng (numpy Generator) for its dropout masks")
         xn, centre, R = normalise(pts, view_dir)
         xr = resample_fixed(xn)
-        ids = np.unique(xr, axis=0, return_inverse=True)[1].reshape(1, -1)  # distinct-point ids
+        ids = cell_ids(xr, self.net.cfg.drop_cell)[None]  # spatial-dropout groups
         x = torch.from_numpy(xr.astype(np.float32))[None]
         gen = None
         if dropout:

@@ -7,10 +7,11 @@ so point n corresponds across MC-dropout samples.
 
 Encoder (PointNet, two stages as in PCN): shared MLP 3→64→128, max-pool, concatenate the pooled
 feature to every point, shared MLP →256→``feat``, max-pool → global feature (B, ``feat``). The per-point
-features are deterministic (computed once for K MC samples of one cloud); MC dropout acts at the final
-pool (point dropout over distinct input points, p) and on the global feature (feature dropout, p).
+features are deterministic (computed once for K MC samples of one cloud); MC dropout (rate p = 0.1)
+acts at the final pool as spatial dropout over ``drop_cell``-sized cells of the input (see
+:meth:`CompletionNet.pool`), optionally also on the global feature (``feature_dropout``, off by default).
 
-Decoder: dropout(p) on the global feature, FC →512 → 512 → 3·M coarse points;
+Decoder: FC →512 → 512 → 3·M coarse points;
 then folding: every coarse point gets G fixed 2-D grid offsets, and a shared MLP on
 [global feature, grid, coarse point] predicts a residual. Dropout is applied by
 :meth:`CompletionNet.decode` in ``train()`` mode or whenever ``dropout=True`` is passed (MC sampling),
@@ -21,6 +22,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -34,6 +36,8 @@ class NetConfig:
     grid: int = 8
     grid_scale: float = 0.06
     dropout: float = 0.1
+    drop_cell: float = 0.4
+    feature_dropout: float = 0.0
     hidden: int = 512
 
     @property
@@ -42,6 +46,11 @@ class NetConfig:
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+
+def cell_ids(x: np.ndarray, cell: float) -> np.ndarray:
+    """Group id (P,) int64 of each normalised point (P, 3): the index of its cubic cell of side ``cell``."""
+    return np.unique(np.floor(x / cell).astype(np.int64), axis=0, return_inverse=True)[1].reshape(-1).astype(np.int64)
 
 
 class CompletionNet(nn.Module):
@@ -88,10 +97,11 @@ class CompletionNet(nn.Module):
     ) -> torch.Tensor:
         """Max-pool per-point features (B, C, P) → (B, C), with point dropout when active.
 
-        Point dropout removes each *distinct* input point with probability ``cfg.dropout`` before the
-        pool (``ids`` (B, P) int64 gives the distinct-point id of every row, so copies made by
-        resampling are dropped together; at least one point always stays). The fewer distinct points
-        a view has, the more the pooled feature varies between masks.
+        Spatial dropout: every group of input rows (``ids`` (B, P) int64, the cell of
+        :func:`cell_ids` each point falls in) is removed with probability ``cfg.dropout`` before the
+        pool; at least one group always stays. Neighbouring points carry nearly the same features, so
+        dropping single points would change nothing; dropping whole cells removes local evidence, and
+        the fewer cells a view covers (the more it is occluded) the more the pooled feature varies.
         """
         active = self.training if dropout is None else bool(dropout)
         p = self.cfg.dropout
@@ -112,8 +122,8 @@ class CompletionNet(nn.Module):
         return self.pool(self.features(x), ids, dropout, generator)
 
     def _drop(self, x: torch.Tensor, active: bool, generator: torch.Generator | None) -> torch.Tensor:
-        """Inverted dropout with rate ``cfg.dropout``; masks drawn from ``generator`` (or torch's global RNG)."""
-        p = self.cfg.dropout
+        """Inverted dropout with rate ``cfg.feature_dropout``; masks from ``generator`` (or torch's global RNG)."""
+        p = self.cfg.feature_dropout
         if not active or p <= 0:
             return x
         keep = torch.rand(x.shape, generator=generator, dtype=x.dtype, device=x.device) >= p

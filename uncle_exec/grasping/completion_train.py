@@ -36,17 +36,17 @@ class TrainConfig(StrictModel):
     seed: int = PAPER_SEED
     n_train: int = 5000
     n_val: int = 200
-    steps: int = 500
+    steps: int = 300
     batch_size: int = 16
     lr: float = 1e-3
     lr_decay: float = 0.7
-    decay_every: int = 250
+    decay_every: int = 200
     loss_points: int = 1024
     view_jitter_deg: float = 8.0
     centroid_weight: float = 1.0
     leaf_scale_range: tuple[float, float] = (0.25, 1.25)
     checkpoint_every: int = 100
-    val_every: int = 250
+    val_every: int = 100
     threads: int = 2
 
 
@@ -63,9 +63,11 @@ class TrainResult:
 
 
 def normalised_arrays(
-    batch: PairBatch, jitter_deg: float, rng: np.random.Generator
+    batch: PairBatch, jitter_deg: float, rng: np.random.Generator, cell: float = 0.4
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(x (B,P,3), y (B,N,3) float32, ids (B,P) int64): normalised partial, ground truth, distinct-point ids."""
+    """(x (B,P,3), y (B,N,3) float32, ids (B,P) int64): normalised partial, ground truth, dropout cells."""
+    from .completion_net import cell_ids
+
     xs, ys, ids = [], [], []
     for p, g, v in zip(batch.partial, batch.gt, batch.view_dir):
         yaw = np.radians(jitter_deg) * rng.standard_normal()
@@ -74,7 +76,7 @@ def normalised_arrays(
         x, centre, R = normalise(p.astype(float), vj)
         xs.append(x)
         ys.append((g.astype(float) - centre) @ R.T / NORM_SCALE)
-        ids.append(np.unique(p, axis=0, return_inverse=True)[1].reshape(-1))
+        ids.append(cell_ids(x, cell))
     return np.stack(xs).astype(np.float32), np.stack(ys).astype(np.float32), np.stack(ids).astype(np.int64)
 
 
@@ -116,7 +118,9 @@ def train(cfg: TrainConfig, out_dir: Path, resume: bool = False, cache: Path | N
     t_data = time.perf_counter()
     train_b = cached_split("train", cfg.n_train, cfg.seed, vcfg, cache)
     val_b = cached_split("val", cfg.n_val, cfg.seed, vcfg, cache)
-    x_tr, y_tr, id_tr = normalised_arrays(train_b, cfg.view_jitter_deg, np.random.default_rng([cfg.seed, 10]))
+    x_tr, y_tr, id_tr = normalised_arrays(
+        train_b, cfg.view_jitter_deg, np.random.default_rng([cfg.seed, 10]), NetConfig().drop_cell
+    )
     x_val, y_val, _ = normalised_arrays(val_b, 0.0, np.random.default_rng([cfg.seed, 11]))
     log.info("data: %d train / %d val pairs in %.1f s", len(x_tr), len(x_val), time.perf_counter() - t_data)
 
