@@ -422,3 +422,23 @@ def run_harvest(scenario, settings: HarvestSettings | None = None, seed: int | N
         return result
     finally:
         world.close()
+
+
+def run_trial(trial) -> dict[str, Any]:
+    """One sweep trial (``uncle_exec.experiments.TrialSpec``): a harvest of ``trial.fruit_per_trial`` fruit.
+
+    Returns a JSON-able mapping with ``records`` (one per fruit decision) and ``summary``; wall-clock
+    numbers sit under ``timings`` / ``seconds`` / ``wall_time_s`` / ``stage_seconds`` keys only.
+    """
+    import dataclasses
+
+    from .console import to_jsonable
+    from .world import load_scenario
+
+    sc = load_scenario(trial.scenario)
+    sc.fruit.count = int(trial.fruit_per_trial)
+    sc.fruit.clusters = min(sc.fruit.clusters, sc.fruit.count)
+    settings = HarvestSettings(method=trial.method, profile=trial.profile, alpha=float(trial.alpha))
+    res = run_harvest(sc, settings, seed=int(trial.seed))
+    return {"records": [to_jsonable(dataclasses.asdict(r)) for r in res.records],
+            "summary": to_jsonable(dataclasses.asdict(res.summary))}

@@ -95,9 +95,8 @@ def evaluate(
 ) -> EvalResult:
     """Evaluate ``model`` on ``n`` held-out fruit at each α (see module docstring)."""
     levels = []
-    for ai, alpha in enumerate(alphas):
+    for alpha in alphas:
         data = make_split("test", n, seed, ViewConfig(), alpha=alpha)
-        rng = np.random.default_rng([seed, 40, ai])
         acc: dict[str, list[float]] = {key: [] for key in (
             "cd_c", "cd_mc", "cd_p", "cd_s", "cd_m", "ce_p", "ce_c", "ce_s", "ce_m", "U")}
         items = range(len(data))
@@ -106,7 +105,8 @@ def evaluate(
             g = data.gt[i].astype(float)
             v = data.view_dir[i].astype(float)
             det = model.complete(p, k=1, dropout=False, view_dir=v).samples[0]
-            mc = model.complete(p, k=k, rng=rng, dropout=True, view_dir=v)
+            # common random numbers: fruit i gets the same dropout seed at every α (paired comparison)
+            mc = model.complete(p, k=k, rng=np.random.default_rng([seed, 40, i]), dropout=True, view_dir=v)
             sph = fit_spheroid(p, v)
             mir = mirror_partial(p, v)
             acc["cd_c"].append(chamfer_mm(det, g))

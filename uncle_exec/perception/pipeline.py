@@ -63,11 +63,12 @@ class FruitObservation:
     extra: dict[str, Any] = field(default_factory=dict)
 
     @staticmethod
-    def missing(instance_id: int, reason: str, n_mask_pixels: int = 0) -> FruitObservation:
-        """A "not observed" result with its reason."""
+    def missing(instance_id: int, reason: str, n_mask_pixels: int = 0, occlusion_removed: float = 0.0) -> FruitObservation:
+        """A "not observed" result with its reason (``occlusion_removed``: share of points the leaf removed)."""
         nan3 = np.full(3, np.nan)
         empty = np.zeros((0, 3))
-        return FruitObservation(int(instance_id), False, reason, empty, empty.copy(), nan3, 0.0, nan3.copy(), n_mask_pixels)
+        return FruitObservation(int(instance_id), False, reason, empty, empty.copy(), nan3, 0.0, nan3.copy(), n_mask_pixels,
+                                occlusion_removed)
 
 
 def scene_cloud(frame: RGBDFrame, params: PreprocessParams) -> np.ndarray:
@@ -125,7 +126,8 @@ def observe_instances(
             removed = occ.removed_fraction
             pts, pw = pts[~occ.removed_mask], occ.kept
             if len(pw) == 0:
-                out.append(FruitObservation.missing(det.instance_id, f"all points removed by synthetic leaf (alpha={alpha})", n_px))
+                out.append(FruitObservation.missing(det.instance_id, f"all points removed by synthetic leaf (alpha={alpha})",
+                                                    n_px, removed))
                 continue
         seen = 1.0
         if silhouettes and silhouettes.get(det.instance_id, 0) > 0:
