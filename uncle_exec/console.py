@@ -18,7 +18,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 T = TypeVar("T")
-out = Console()  # stdout: tables
+out = Console(width=None if sys.stdout.isatty() else 160)  # stdout: tables (wide when piped to a file)
 err = Console(stderr=True)  # stderr: progress, notes
 
 

@@ -33,14 +33,14 @@ def register(sub) -> None:
 
 
 def records_table(result) -> tuple[list[str], list[list]]:
-    cols = ["pass", "fruit", "outcome", "U_global", "eps mean", "eps std", "z_α", "LCB", "plan s", "hits", "robot s",
-            "reason"]
+    cols = ["pass", "fruit", "outcome", "U_global", "ε mean", "ε std", "z_α", "LCB", "plan ms", "hits", "robot s", "reason"]
     rows = []
     for r in result.records:
         d = r.decision
+        plan_ms = 1000 * r.plan["seconds"] if r.plan.get("seconds") is not None else None
         rows.append([r.pass_index, r.fruit_id, r.outcome, d.get("U_global"), d.get("eps_mean"), d.get("eps_std"),
-                     d.get("z_alpha"), d.get("lcb"), r.plan.get("seconds"), ",".join(map(str, r.obstacle_hits)) or "-",
-                     r.robot_time_s or None, r.reason[:60]])
+                     d.get("z_alpha"), d.get("lcb"), plan_ms, ",".join(map(str, r.obstacle_hits)) or "-",
+                     r.robot_time_s or None, r.reason[:70]])
     return cols, rows
 
 

@@ -39,11 +39,12 @@ def harvest_picture(before: dict[str, np.ndarray], after: dict[str, np.ndarray],
         last[r.fruit_id] = r
     ids = sorted(last)
     colours = [OUTCOME_COLOURS.get(last[i].outcome, "#000000") for i in ids]
-    lcb = [last[i].decision.get("lcb") if last[i].decision.get("lcb") is not None else 0.0 for i in ids]
+    lcb = [last[i].decision.get("lcb") for i in ids]
     ax.bar([str(i) for i in ids], [1.0] * len(ids), color=colours)
     for k, i in enumerate(ids):
         r = last[i]
-        text = r.outcome + (f"\nhits {r.obstacle_hits}" if r.obstacle_hits else "") + f"\nLCB {lcb[k]:.3g}"
+        text = r.outcome + (f"\nhits {r.obstacle_hits}" if r.obstacle_hits else "") + (
+            f"\nLCB {lcb[k]:.3g}" if lcb[k] is not None else "")
         ax.text(k, 0.5, text, ha="center", va="center", color="white", fontsize=9, fontweight="bold")
     s = result.summary
     ax.set_title(f"per fruit: success {s.n_success}/{s.n_fruit}, attempts {s.n_attempted}, "
