@@ -25,6 +25,13 @@ def register(sub) -> None:
                    help="clouds the planner's neighbour-fruit obstacles are built from")
     p.add_argument("--out", type=Path, default=None, help="results folder (default results/<scenario>-<method>-<seed>)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.add_argument("--backend", choices=("sim", "z1"), default="sim",
+                   help="sim (PyBullet) or z1 (the real arm through the safety layer; see docs/real_robot.md)")
+    p.add_argument("--camera", default=None, help="real path camera: realsense[:SERIAL] | recorded:DIR | sim")
+    p.add_argument("--handeye", type=Path, default=None, help="hand-eye YAML giving the camera pose (real path)")
+    p.add_argument("--dry-run", action="store_true",
+                   help="real path: plan and check every trajectory through the safety layer, write them, do not move")
+    p.add_argument("--yes", action="store_true", help="real path: skip the confirmation before the first motion")
     p.set_defaults(func=cmd_harvest)
 
     from .compare import register_compare
@@ -53,6 +60,10 @@ def summary_rows(s) -> list[list]:
 
 
 def cmd_harvest(args: argparse.Namespace) -> int:
+    if getattr(args, "backend", "sim") == "z1" or getattr(args, "camera", None):
+        from .real_cli import cmd_real_harvest
+
+        return cmd_real_harvest(args)
     from .harvest import HarvestSettings, run_harvest
     from .harvest_figures import harvest_picture, snapshot
     from .results_io import write_json, write_jsonl

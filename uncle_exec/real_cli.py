@@ -8,13 +8,16 @@ line, ``summary.json`` with ``config`` and ``summary``), plus ``trajectories/*.j
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import logging
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from .errors import UserError
+from .geometry import make_pose
 from .harvest import HarvestResult
 from .real_harvest import ConfirmFn, RealHarvester, RealHarvestSettings
 from .real_perception import FrameFeed, body_map
@@ -32,6 +35,19 @@ def _camera_kind(spec: str) -> tuple[str, str | None]:
     if kind == "recorded" and arg:
         return kind, arg
     raise UserError(f"unknown camera '{spec}'; expected realsense[:SERIAL], recorded:DIR or sim")
+
+
+def camera_pose_fn(handeye: Any, robot: Any, T_world_base: np.ndarray, arm_q: Callable[[], np.ndarray]
+                   ) -> Callable[[Any, dict[str, np.ndarray]], np.ndarray]:
+    """``pose(frame, extras) -> T_world_cam`` (4,4) from a hand–eye result: at the frame's stored joints
+    ``q`` when it has them (recordings), else at ``arm_q()`` (the arm now)."""
+
+    def pose(frame: Any, extras: dict[str, np.ndarray]) -> np.ndarray:
+        q = extras.get("q")
+        q = arm_q() if q is None else np.asarray(q, float)
+        return handeye.camera_pose_world(q, robot, T_world_base)
+
+    return pose
 
 
 def run_real_harvest(scenario: Any, camera: str, settings: RealHarvestSettings, out_dir: Path,
@@ -59,6 +75,7 @@ def run_real_harvest(scenario: Any, camera: str, settings: RealHarvestSettings, 
     from .robot import RobotModel
 
     kind, arg = _camera_kind(camera)
+    settings = dataclasses.replace(settings)  # seed and plants are filled in below
     robot = RobotModel.load()
     he = load_handeye(handeye) if handeye is not None else None
     if kind == "realsense" and he is None:
@@ -86,18 +103,8 @@ def run_real_harvest(scenario: Any, camera: str, settings: RealHarvestSettings, 
             settings.seed = world.seed
         else:
             source = RealSenseSource(serial=arg)
-        pose = None
-        if he is not None:
-            T_world_base = np.asarray(scenario.robot.base_position, float)
-            from .geometry import make_pose
-
-            T_wb = make_pose(T_world_base)
-
-            def pose(frame, extras):  # noqa: ANN001 - FrameFeed's callback
-                q = extras.get("q")
-                q = holder["h"].arm_q() if q is None else np.asarray(q, float)
-                return he.camera_pose_world(q, robot, T_wb)
-
+        pose = None if he is None else camera_pose_fn(he, robot, make_pose(scenario.robot.base_position),
+                                                      lambda: holder["h"].arm_q())
         settings.plants = settings.plants or bool(body_to_fruit)
         feed = FrameFeed(source, pose)
         h = RealHarvester(scenario, feed, settings, Path(out_dir), backend=backend, robot=robot, confirm=confirm,

@@ -17,6 +17,7 @@ from __future__ import annotations
 import logging
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -154,3 +155,29 @@ class FrameFeed:
 
     def close(self) -> None:
         self.source.close()
+
+
+def record_sim_scene(scenario: Any, out_dir: str | Path, frames: int = 1, seed: int | None = None,
+                     overwrite: bool = False) -> Path:
+    """Render ``frames`` views of a simulated scene (built and settled 1 s, as the simulated harvest
+    starts) and record them with what a replay needs: ``seed``, ``n_fruit`` and ``body_to_fruit`` in
+    the metadata, the arm's ``q`` and ``T_base_tcp`` per frame. The arm does not move between frames.
+
+    Returns the recording folder. Depth noise, when the scenario's camera has it, is drawn from
+    ``default_rng(seed)`` (the simulated harvest draws it from its own stream).
+    """
+    from .perception.sources import FrameRecorder, SimCameraSource
+    from .world import World
+
+    if frames < 1:
+        raise UserError(f"frames must be >= 1, got {frames}")
+    with World.build(scenario, seed=seed) as world:
+        world.settle(1.0)
+        meta = {"source": "sim", "scenario": world.scenario.name, "seed": int(world.seed), "n_fruit": len(world.fruits),
+                "body_to_fruit": {str(b): int(f) for b, f in world.body_to_fruit.items()}}
+        src = SimCameraSource(world, np.random.default_rng(world.seed))
+        q = world.arm.get_q()
+        with FrameRecorder(out_dir, meta, overwrite=overwrite) as rec:
+            for _ in range(int(frames)):
+                rec.write(src.read(), q=q, T_base_tcp=world.robot.fk(q))
+    return Path(out_dir)

@@ -26,7 +26,7 @@ import numpy as np
 from ..geometry import ObstacleSpec
 from ..robot import RobotModel
 from .kinematics import BatchKinematics, SphereModel, displacement_weights
-from .obstacles import ObstacleSet, bounding_radius, coal_shape, validate_spec
+from .obstacles import ObstacleSet, bounding_radius, coal_shape, rounding_radius, validate_spec
 
 log = logging.getLogger(__name__)
 
@@ -185,8 +185,12 @@ class CollisionWorld:
         self.obs_radii = np.array([o.radius for o in self.obstacles])
         self.obs_set = ObstacleSet([o.spec for o in self.obstacles],
                                    np.array([o.T_base_obs for o in self.obstacles]).reshape(-1, 4, 4))
-        self._req = coal.CollisionRequest()
-        self._req.security_margin = self.eff_margin
+        # one request per obstacle: a rounded hull adds its rounding radius to the margin (exact offset)
+        self._reqs = []
+        for o in self.obstacles:
+            req = coal.CollisionRequest()
+            req.security_margin = self.eff_margin + rounding_radius(o.spec)
+            self._reqs.append(req)
         self._coal = coal
         self._ignore_cache: dict[tuple, np.ndarray] = {}
         # exact self-check keeps `resolution` between links (both may move resolution / 2 per step)
@@ -301,7 +305,7 @@ class CollisionWorld:
                 shape = self.robot.geom_model.geometryObjects[int(gi)].geometry
             ob = self.obstacles[m]
             res = coal.CollisionResult()
-            if coal.collide(shape, coal.Transform3s(T[:3, :3], T[:3, 3]), ob.shape, ob.transform, self._req, res):
+            if coal.collide(shape, coal.Transform3s(T[:3, :3], T[:3, 3]), ob.shape, ob.transform, self._reqs[m], res):
                 hit[k] = True
                 if collect is not None:
                     collect.append(self.names[m])

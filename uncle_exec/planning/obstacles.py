@@ -4,8 +4,14 @@ Every :class:`~uncle_exec.geometry.ObstacleSpec` can be turned into
 
 * a coal collision object (exact narrow phase), :func:`coal_shape`;
 * a numpy function giving a *lower bound* of the Euclidean distance from many points to the shape
-  (negative inside), :func:`distance_lower_bound`. Being a lower bound keeps the broad phase
-  conservative: a point farther than r from the bound is farther than r from the shape.
+  (negative inside), :class:`DistanceBound` / :class:`ObstacleSet`. Being a lower bound keeps the broad
+  phase conservative: a point farther than r from the bound is farther than r from the shape.
+
+A ``hull`` spec is a *rounded* convex hull: the polytope of ``vertices`` grown by ``size[0]`` [m] in every
+direction (its Minkowski sum with a ball; ``size[0] = 0`` is the plain hull). That is the exact shape of
+a cloud's hull inflated by a clearance: the narrow phase gives coal the polytope and adds the rounding
+radius to the pair's security margin (:func:`rounding_radius`), the bounds subtract it. Its broad-phase
+bound uses a few support planes (a k-DOP holding the polytope) instead of the hull's hundreds of facets.
 """
 
 from __future__ import annotations
@@ -33,9 +39,12 @@ def fruit_obstacles_from_cloud(
         points: (N, 3) world-frame points [m], N ≥ 4 and finite.
         fruit_id: the fruit the obstacle stands for.
         representation: ``sphere`` (bounding sphere about the centroid), ``ellipsoid`` (PCA axes,
-            semi-axes scaled so that every point is inside) or ``hull`` (convex hull, vertices pushed
-            out from the centroid by ``clearance``).
-        clearance: inflation [m], ≥ 0.
+            semi-axes scaled so that every point is inside) or ``hull`` (convex hull of the points,
+            rounded by ``clearance``: exactly the set of points within ``clearance`` of the hull). The
+            hull is the tight one: a cone-shaped strawberry fills only about half of the ellipsoid that
+            holds all its points (≈ 20 cm³ of fruit in ≈ 40 cm³, before any clearance).
+        clearance: inflation [m], ≥ 0 (for ``hull`` an exact offset of the surface, for the others
+            added to the radius / semi-axes).
 
     Returns:
         ``ObstacleSpec(kind="fruit", name=f"fruit_{fruit_id}")`` in the world frame.
@@ -79,9 +88,8 @@ def fruit_obstacles_from_cloud(
         except QhullError:
             hull = ConvexHull(pts, qhull_options="QJ")
         v = pts[hull.vertices] - c
-        n = np.linalg.norm(v, axis=1, keepdims=True)
-        v = v + clearance * v / np.maximum(n, 1e-9)
-        return ObstacleSpec(name, "fruit", "hull", np.zeros(3), make_pose(c), vertices=v, fruit_id=fruit_id)
+        return ObstacleSpec(name, "fruit", "hull", np.array([float(clearance), 0.0, 0.0]), make_pose(c),
+                            vertices=v, fruit_id=fruit_id)
     raise ObstacleError(f"unknown obstacle representation {representation!r}; expected sphere, ellipsoid or hull")
 
 
@@ -98,8 +106,16 @@ def bounding_radius(spec: ObstacleSpec) -> float:
     if spec.shape == "ellipsoid":
         return float(s.max())
     if spec.shape == "hull":
-        return float(np.linalg.norm(spec.vertices, axis=1).max())
+        return float(np.linalg.norm(spec.vertices, axis=1).max()) + rounding_radius(spec)
     raise ObstacleError(f"{spec.name}: unknown shape {spec.shape!r}")
+
+
+def rounding_radius(spec: ObstacleSpec) -> float:
+    """[m] the growth of a rounded ``hull`` spec (``size[0]``, 0 when absent); 0 for every other shape."""
+    if spec.shape != "hull":
+        return 0.0
+    s = np.atleast_1d(np.asarray(spec.size, dtype=float))
+    return float(s[0]) if len(s) else 0.0
 
 
 def validate_spec(spec: ObstacleSpec) -> None:
@@ -112,6 +128,9 @@ def validate_spec(spec: ObstacleSpec) -> None:
         v = None if spec.vertices is None else np.asarray(spec.vertices, dtype=float)
         if v is None or v.ndim != 2 or v.shape[1] != 3 or len(v) < 4 or not np.all(np.isfinite(v)):
             raise ObstacleError(f"{spec.name}: hull needs (V>=4, 3) finite vertices")
+        r = rounding_radius(spec)
+        if not (np.isfinite(r) and r >= 0.0):
+            raise ObstacleError(f"{spec.name}: hull rounding radius size[0] must be finite and >= 0, got {r}")
     elif len(s) < need[spec.shape] or not np.all(np.isfinite(s)) or np.any(s[: need[spec.shape]] <= 0):
         raise ObstacleError(f"{spec.name}: {spec.shape} needs {need[spec.shape]} positive sizes, got {s}")
     T = np.asarray(spec.pose, dtype=float)
@@ -120,7 +139,9 @@ def validate_spec(spec: ObstacleSpec) -> None:
 
 
 def coal_shape(spec: ObstacleSpec):
-    """The coal geometry of ``spec`` in its local frame (cylinder/capsule axis z, like coal)."""
+    """The coal geometry of ``spec`` in its local frame (cylinder/capsule axis z, like coal).
+
+    For a rounded ``hull`` this is the polytope only: add :func:`rounding_radius` to the query's margin."""
     import coal
 
     s = np.asarray(spec.size, dtype=float)
@@ -144,14 +165,37 @@ def coal_shape(spec: ObstacleSpec):
     raise ObstacleError(f"{spec.name}: unknown shape {spec.shape!r}")
 
 
-def _hull_planes(vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    from scipy.spatial import ConvexHull, QhullError
+def _fibonacci_directions(n: int) -> np.ndarray:
+    """(n, 3) unit vectors spread evenly over the sphere."""
+    i = np.arange(n) + 0.5
+    z = 1.0 - 2.0 * i / n
+    r = np.sqrt(1.0 - z * z)
+    t = np.pi * (1.0 + 5.0**0.5) * i
+    return np.column_stack([r * np.cos(t), r * np.sin(t), z])
 
-    try:
-        h = ConvexHull(vertices)
-    except QhullError:
-        h = ConvexHull(vertices, qhull_options="QJ")
-    return h.equations[:, :3].copy(), h.equations[:, 3].copy()
+
+KDOP_DIRECTIONS = 48
+"""Support planes of a hull's broad-phase bound (a k-DOP holding it): 48 keeps the bound within about
+3 mm of a 2 cm fruit's hull at its corners, at a fraction of the cost of its ~800 facets."""
+
+
+def _hull_planes(vertices: np.ndarray, rounding: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """(K, 3) unit normals n and (K,) offsets b with n·x + b ≤ 0 on the (rounded) hull of ``vertices``.
+
+    Small hulls keep their exact facets; larger ones get the k-DOP of :data:`KDOP_DIRECTIONS` support
+    planes, which holds the hull, so max(n·x + b) stays a lower bound of the distance to it."""
+    v = np.asarray(vertices, dtype=float)
+    if len(v) <= 2 * KDOP_DIRECTIONS:
+        from scipy.spatial import ConvexHull, QhullError
+
+        try:
+            h = ConvexHull(v)
+        except QhullError:
+            h = ConvexHull(v, qhull_options="QJ")
+        eq = np.unique(np.round(h.equations, 12), axis=0)
+        return eq[:, :3].copy(), eq[:, 3] - rounding
+    D = _fibonacci_directions(KDOP_DIRECTIONS)
+    return D, -(v @ D.T).max(axis=0) - rounding
 
 
 class DistanceBound:
@@ -167,7 +211,7 @@ class DistanceBound:
         self.centre = np.asarray(T_ref_obs, dtype=float)[:3, 3].copy()
         self.bound_radius = bounding_radius(spec)
         if spec.shape == "hull":
-            self.normals, self.offsets = _hull_planes(np.asarray(spec.vertices, dtype=float))
+            self.normals, self.offsets = _hull_planes(np.asarray(spec.vertices, dtype=float), rounding_radius(spec))
 
     def __call__(self, points: np.ndarray) -> np.ndarray:
         """Lower bound [m] of the distance from each of ``points`` (N, 3) to the shape, (N,)."""
@@ -221,7 +265,7 @@ class ObstacleSet:
             self.size[i, : min(3, len(sz))] = sz[:3]
             self.radius[i] = bounding_radius(s)
             if s.shape == "hull":
-                planes.append(_hull_planes(np.asarray(s.vertices, dtype=float)))
+                planes.append(_hull_planes(np.asarray(s.vertices, dtype=float), rounding_radius(s)))
             else:
                 planes.append(None)
         kmax = max([len(p[1]) for p in planes if p is not None], default=1)
@@ -262,8 +306,12 @@ class ObstacleSet:
                 out[sel] = np.sqrt(p[:, 0] ** 2 + p[:, 1] ** 2 + (p[:, 2] - z) ** 2) - s[:, 0]
             elif c == 4:
                 out[sel] = s.min(axis=1) * (np.linalg.norm(p / s, axis=1) - 1.0)
-            else:
-                out[sel] = (np.einsum("kpi,ki->kp", self.normals[o], p) + self.offsets[o]).max(axis=1)
+            else:  # hulls: one matrix product per obstacle (few distinct ones, many points)
+                res = np.empty(len(o))
+                for m in np.unique(o):
+                    rows = np.nonzero(o == m)[0]
+                    res[rows] = (p[rows] @ self.normals[m].T + self.offsets[m]).max(axis=1)
+                out[sel] = res
         return out
 
     def all_bounds(self, points: np.ndarray) -> np.ndarray:

@@ -24,6 +24,7 @@ import numpy as np
 from ..geometry import ObstacleSpec, invert_pose, make_pose
 from ..robot import RobotModel
 from .collision import CheckContext, CheckStats, CollisionWorld
+from .grasp_screen import ROOMY, GraspVariant, GripperScreen, grasp_variants, line_poses
 from .cartesian import cartesian_line
 from .ik import solve_ik
 from .joint_planner import plan_joint_path
@@ -226,30 +227,34 @@ def plan_pick(scene: PlanningScene, target_fruit_id: int, grasp, profile: Planne
         return fail("transit", "start_in_collision", "start configuration collides with "
                     + (", ".join(hits) or "joint limits"))
 
-    # 1-2. pre-grasp IK and the straight approach / lift / retreat lines, for the grasp and its rolls
+    # 1-2. pre-grasp IK and the straight approach / lift / retreat lines, for the grasp and its variants
+    # (rolls, then tilts), screened gripper-only first so that blocked variants cost no IK
     first_failure = None
-    tried: list[tuple[float, tuple]] = []
-    for roll in grasp_rolls(profile):
-        T_try = T_grasp @ _roll(roll)
-        if roll != 0.0 and abs(T_try[2, 0]) > profile.max_jaw_vertical:
-            continue
-        poses = {k: T_bw @ v for k, v in grasp_poses(T_try, profile).items()}
+    tried: list[tuple[str, tuple]] = []
+    screened_out: list[str] = []
+    screen = GripperScreen(world, ignore=held) if world.obstacles else None
+    for var in _ordered_variants(T_grasp, T_bw, profile, screen, world, screened_out, stats):
+        poses = {k: T_bw @ v for k, v in grasp_poses(var.T_world, profile).items()}
         got = _grasp_side(robot, world, poses, q_start, profile, ctx_transit, ctx_approach, ctx_held, stats, timings,
                           diagnose=True)
         if len(got) == 2:  # (q_pre, segments); failures are (stage, reason, detail)
             q_pre, segs = got
-            T_grasp = T_try
+            T_grasp = var.T_world
             break
         first_failure = first_failure or got
-        tried.append((roll, got))
+        tried.append((var.label(), got))
         if got[1] == "timeout" or time.perf_counter() - t_start > profile.time_budget:
             return fail(got[0], "timeout", f"budget {profile.time_budget:.2f} s spent")
     else:
+        if not tried:
+            return fail("approach", "in_collision", f"the gripper hits an obstacle in every one of "
+                        f"{len(screened_out)} grasp variants ({screened_out[0]})")
         # report the attempt that got furthest (pregrasp < approach < lift < retreat), and how the others ended
         depth = {"pregrasp": 0, "approach": 1, "lift": 2, "retreat": 3}
-        roll, (stage, reason, detail) = max(tried, key=lambda rt: depth.get(rt[1][0], -1))
+        label, (stage, reason, detail) = max(tried, key=lambda rt: depth.get(rt[1][0], -1))
         others = sorted({f"{st}:{rs}" for _, (st, rs, _) in tried})
-        return fail(stage, reason, f"{detail} (roll {roll:+.2f} rad; {len(tried)} rolls tried: {', '.join(others)})")
+        extra = f", {len(screened_out)} screened out (gripper blocked)" if screened_out else ""
+        return fail(stage, reason, f"{detail} ({label}; {len(tried)} variants tried: {', '.join(others)}{extra})")
 
     # 3. transit to the pre-grasp
     t0 = time.perf_counter()
@@ -267,6 +272,40 @@ def plan_pick(scene: PlanningScene, target_fruit_id: int, grasp, profile: Planne
         timings=timings, checks=stats.states, narrow=stats.narrow, method=jp.method, attached_radius=attached_r,
         profile=profile.name, finger_width=world.finger_width, T_world_grasp=T_grasp,
     )
+
+
+SCREEN_STEP = 0.005
+"""m between the gripper poses screened along a variant's lines (the full check comes after)."""
+
+
+def _ordered_variants(T_grasp, T_bw, profile: PlannerProfile, screen, world: CollisionWorld,
+                      screened_out: list[str], stats: CheckStats):
+    """Yield the grasp variants worth an IK, best first.
+
+    Variants come in :func:`grasp_variants` order; each is screened (gripper-only, exact distances) on
+    its approach / lift / retreat lines. One whose gripper comes closer than the margin is skipped (its
+    label goes to ``screened_out``); one with ``ROOMY`` more room is yielded at once; tighter ones wait
+    and are yielded after the roomy ones, the roomiest first.
+    """
+    variants = grasp_variants(T_grasp, grasp_rolls(profile), list(profile.approach_tilts), profile.max_jaw_vertical,
+                              profile.min_approach_dot)
+    if screen is None:
+        yield from variants
+        return
+    tight: list[tuple[float, int, GraspVariant]] = []
+    for i, var in enumerate(variants):
+        W = {k: T_bw @ v for k, v in grasp_poses(var.T_world, profile).items()}
+        poses = np.concatenate([line_poses(W["pregrasp"], W["grasp"], SCREEN_STEP),
+                                line_poses(W["grasp"], W["lift"], SCREEN_STEP), line_poses(W["lift"], W["retreat"], SCREEN_STEP)])
+        c = screen.clearance(poses, cap=world.eff_margin + ROOMY, stop_below=world.margin)
+        if c < world.margin:
+            screened_out.append(var.label())
+        elif c >= world.eff_margin + ROOMY:
+            yield var
+        else:
+            tight.append((-c, i, var))
+    for _, _, var in sorted(tight, key=lambda t: (t[0], t[1])):
+        yield var
 
 
 def grasp_rolls(profile: PlannerProfile) -> list[float]:

@@ -55,8 +55,12 @@ class PlannerProfile(StrictModel):
         approach_rolls: rotations [rad] of the grasp about its approach axis tried, in order, when the
             given grasp's approach or lift is blocked (a centroid grasp of a near-round fruit keeps its
             contacts' quality under roll); empty = only the given grasp.
-        max_jaw_vertical: a rolled grasp is tried only while |jaw axis · world z| ≤ this (the paper's
-            θ_vert = 0.5 filter).
+        max_jaw_vertical: a rolled or tilted grasp is tried only while |jaw axis · world z| ≤ this (the
+            paper's θ_vert = 0.5 filter).
+        approach_tilts: tilt magnitudes [rad] of the approach about the grasp centre (yaw ± about world z,
+            pitch ± about the jaw axis), each tried with every roll after the untilted grasp is blocked;
+            empty = never tilt.
+        min_approach_dot: a tilted grasp keeps approach · given approach ≥ this (the paper's θ_dot = 0.7).
         seed: OMPL / IK random seed.
     """
 
@@ -80,6 +84,8 @@ class PlannerProfile(StrictModel):
     pregrasp_opening: float = Field(0.010, ge=0.0, le=0.1)
     approach_rolls: list[float] = Field(default_factory=list)
     max_jaw_vertical: float = Field(0.5, ge=0.0, le=1.0)
+    approach_tilts: list[float] = Field(default_factory=list)
+    min_approach_dot: float = Field(0.7, ge=0.0, le=1.0)
     seed: int = 0
     ik: IKSettings = Field(default_factory=IKSettings)
 

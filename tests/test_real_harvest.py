@@ -1,0 +1,250 @@
+"""The real-robot harvest path on frames rendered from the simulator and saved to disk.
+
+Reference for the decisions: the simulated perception (``perceive`` on the live world, given the same
+frames) and ``decide``, drawn from the simulated harvest's random stream in the simulated loop's order.
+"""
+
+import json
+import sys
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from uncle_exec.errors import UserError
+from uncle_exec.execution.clock import VirtualClock
+from uncle_exec.execution.safety import SafetyConfig, SafetyLayer
+from uncle_exec.geometry import invert_pose
+from uncle_exec.grasping.decision import decide
+from uncle_exec.harvest import order_nearest_first
+from uncle_exec.perception import perceive
+from uncle_exec.perception.camera import render_frame
+from uncle_exec.perception.sources import RecordedSource
+from uncle_exec.planning.trajectory import JointTrajectory, z1_limits
+from uncle_exec.real_cli import run_real_harvest
+from uncle_exec.real_harvest import REAL_OUTCOMES, RealHarvestSettings
+from uncle_exec.real_perception import record_sim_scene
+from uncle_exec.world import World, load_scenario
+
+DOUBLES = str(Path(__file__).parent / "doubles")
+SCENARIO = "greenhouse"
+
+
+@pytest.fixture(scope="module")
+def scene(tmp_path_factory):
+    """The settled greenhouse world (kept for the reference) and a 2-frame recording of it."""
+    sc = load_scenario(SCENARIO)
+    rec = record_sim_scene(sc, tmp_path_factory.mktemp("rec") / "frames", frames=2)
+    world = World.build(sc)
+    world.settle(1.0)
+    yield sc, world, rec
+    world.close()
+
+
+def simulated_decisions(world, frames, method, detector, alpha=0.0, passes=2):
+    """(fruit id, pass, Decision) in the simulated loop's order on ``frames`` (the last one repeats)."""
+    rng = np.random.default_rng([int(world.seed), 7919])
+    it = iter(frames)
+
+    def frame():
+        nonlocal last
+        last = next(it, last)
+        return last
+
+    last = None
+    first = {o.instance_id: o for o in perceive(world, rng, alpha, detector, frame=frame())}
+    cents = {f: o.centroid_world for f, o in first.items() if o.observed and f < 1000}
+    pending = order_nearest_first(world.arm.tcp_pose_world()[:3, 3], cents)
+    pending += [f.fruit_id for f in world.fruits if f.fruit_id not in cents]
+    out = []
+    for p in range(passes):
+        deferred = []
+        for fid in pending:
+            obs = {o.instance_id: o for o in perceive(world, rng, alpha, detector, frame=frame())}.get(fid)
+            if obs is None or not obs.observed:
+                out.append((fid, p, None))
+                deferred.append(fid)
+                continue
+            d = decide(obs, method, None, rng, alpha=alpha)
+            out.append((fid, p, d))
+            if not d.attempt:
+                deferred.append(fid)
+        pending = deferred
+        if not pending:
+            break
+    return out
+
+
+def test_static_scene_and_drop_pose_match_the_world(scene):
+    from uncle_exec.real_scene import basket_drop_pose, robot_base_pose, static_scene_specs
+
+    sc, world, _ = scene
+    by_name = {s.name: s for s in world.static_obstacle_specs()}
+    with_plants = static_scene_specs(sc, plants=True)
+    for s in with_plants:
+        w = by_name[s.name]
+        assert s.shape == w.shape and np.allclose(s.pose, w.pose) and np.allclose(s.size, w.size)
+    # what the world has beyond these is exactly the fruit stems (they come from perception here)
+    assert {n for n in by_name if n not in {s.name for s in with_plants}} == {
+        f"{k}_{i}" for i in range(len(world.fruits)) for k in ("truss", "truss_out", "peduncle")}
+    bare = static_scene_specs(sc)
+    assert bare and all(s.kind not in ("leaf", "stem") for s in bare)
+    assert {s.name for s in bare} >= {"gutter_front", "pedestal", "basket_floor"}
+    assert np.allclose(basket_drop_pose(sc), world.basket_drop_pose())
+    assert np.allclose(robot_base_pose(sc), world.T_world_base)
+
+
+def test_recorded_frames_are_the_simulator_frames(scene):
+    _, world, rec = scene
+    live = render_frame(world.client, world.camera_spec())
+    saved = RecordedSource(rec).record(0).frame
+    assert np.array_equal(saved.depth, live.depth) and np.array_equal(saved.seg, live.seg)
+    assert np.allclose(saved.T_world_cam, live.T_world_cam)
+
+
+@pytest.mark.parametrize("method,detector", [("sampler-partial", "color"), ("centroid-partial", "sim")])
+def test_dry_run_replay_takes_the_simulated_decisions(scene, tmp_path, method, detector):
+    sc, world, rec = scene
+    settings = RealHarvestSettings(method=method, detector=detector, neighbour_clouds="partial", dry_run=True)
+    result, h = run_real_harvest(sc, f"recorded:{rec}", settings, tmp_path)
+    frames = [r.frame for r in RecordedSource(rec)]
+    ref = simulated_decisions(world, frames, method, detector)
+    assert [(r.fruit_id, r.pass_index) for r in result.records] == [(f, p) for f, p, _ in ref]
+    for r, (_, _, d) in zip(result.records, ref):
+        assert r.outcome in REAL_OUTCOMES
+        if d is None:
+            assert r.outcome == "not_observed"
+            continue
+        assert r.decision["attempt"] == d.attempt and r.decision["reason"] == d.reason
+        assert r.decision["n_candidates"] == d.n_candidates and r.decision["eps_k"] == [float(e) for e in d.eps_k]
+        if d.attempt:
+            assert np.array_equal(r.decision["grasp_position"], d.grasp.pose[:3, 3])
+            assert r.outcome in ("planned", "plan_failed") and r.reason
+        else:
+            assert r.outcome == "abstain"
+    assert any(r.outcome == "planned" for r in result.records)
+    assert result.config["dry_run"] and result.summary.n_fruit == len(world.fruits)
+    # every written trajectory re-checked independently: SDK period, joins, no safety-layer violation
+    layer = SafetyLayer(z1_limits(), 0.002, SafetyConfig(), h.robot.fk)
+    for r in (r for r in result.records if r.outcome == "planned"):
+        q_prev = np.asarray(r.plan["q_start"])
+        for phase in ("transit", "approach", "lift", "retreat", "place"):
+            tr = JointTrajectory.from_json(tmp_path / r.plan["trajectories"][phase])
+            assert tr.dt == 0.002 and np.max(np.abs(tr.q[0] - q_prev)) < 1e-6
+            assert layer.check_trajectory(tr, q_start=tr.q[0]) == []
+            q_prev = tr.q[-1]
+
+
+def test_handeye_gives_the_recorded_camera_pose(scene):
+    from uncle_exec.perception.handeye import HandEyeResult, Residuals
+    from uncle_exec.real_cli import camera_pose_fn
+    from uncle_exec.real_perception import FrameFeed
+
+    _, world, rec = scene
+    r0 = RecordedSource(rec).record(0)
+    q, T_wc, T_wb = r0.extras["q"], r0.frame.T_world_cam, world.T_world_base
+    res = Residuals(translation_rms_mm=0, translation_max_mm=0, rotation_rms_deg=0, rotation_max_deg=0, reprojection_rms_px=0)
+    T_fc = invert_pose(T_wb @ world.robot.fk_frames(q)["link06"]) @ T_wc
+    for he in (HandEyeResult(mode="eye-in-hand", method="x", T_flange_cam=T_fc.tolist(), n_views=0, n_used=0, residuals=res),
+               HandEyeResult(mode="eye-to-hand", method="x", T_base_cam=(invert_pose(T_wb) @ T_wc).tolist(), n_views=0,
+                             n_used=0, residuals=res)):
+        wrong_q = lambda: np.zeros(6)  # noqa: E731 - the recorded q must win over the arm's
+        frame, _, _ = FrameFeed(RecordedSource(rec), camera_pose_fn(he, world.robot, T_wb, wrong_q)).read()
+        assert np.allclose(frame.T_world_cam, T_wc, atol=1e-9)
+
+
+@pytest.fixture
+def sdk(monkeypatch, scene):
+    monkeypatch.syspath_prepend(DOUBLES)
+    monkeypatch.delitem(sys.modules, "unitree_arm_interface", raising=False)
+    import unitree_arm_interface as mod
+
+    clock = VirtualClock(10.0)
+    monkeypatch.setattr(mod, "clock", clock.now)
+    monkeypatch.setattr(mod, "initial_q", scene[1].robot.q_ready.copy())
+    monkeypatch.setattr(mod, "instances", [])
+    return mod, clock
+
+
+def test_z1_double_receives_a_stream_that_passes_every_safety_check(scene, sdk, tmp_path):
+    mod, clock = sdk
+    sc, world, rec = scene
+    asked = []
+    settings = RealHarvestSettings(method="centroid-partial", detector="sim", neighbour_clouds="partial",
+                                   dry_run=False, max_passes=1)
+    result, h = run_real_harvest(sc, f"recorded:{rec}", settings, tmp_path, clock=clock,
+                                 confirm=lambda msg: asked.append(msg) or True)
+    assert len(asked) == 1  # asked once, before the first motion
+    arm = mod.instances[-1]
+    cmds = [r for r in arm.records if r.name == "setArmCmd"]
+    q = np.array([c.args[0] for c in cmds])
+    qd = np.array([c.args[1] for c in cmds])
+    executed = [r for r in result.records if r.execution.get("streams")]
+    assert executed, [r.reason for r in result.records]
+    n_stream = sum(s["n_commands"] for r in executed for s in r.execution["streams"].values())
+    assert len(q) >= n_stream > 1000
+    assert all(s["ok"] for r in executed for s in r.execution["streams"].values())
+    # the whole stream the arm received, from its measured start, against an independent safety layer
+    stream = SimpleNamespace(q=q, qd=qd, dt=0.002)
+    layer = SafetyLayer(z1_limits(), 0.002, SafetyConfig(), world.robot.fk)
+    assert layer.check_trajectory(stream, q_start=world.robot.q_ready) == []
+    assert np.max(np.abs(q[0] - world.robot.q_ready)) <= 0.02
+    assert [r.name for r in arm.records].count("setGripperCmd") >= len(q)
+    # the recording does not change, so the fruit is still seen where it hung: an honest failure
+    assert all(r.outcome == "failed" and "still seen" in r.reason for r in executed)
+    assert result.summary.robot_time_s > 3.0 and not result.config["dry_run"]
+
+
+def test_declined_confirmation_moves_nothing(scene, sdk, tmp_path):
+    mod, clock = sdk
+    sc, _, rec = scene
+    settings = RealHarvestSettings(method="centroid-partial", detector="sim", neighbour_clouds="partial", dry_run=False)
+    result, _ = run_real_harvest(sc, f"recorded:{rec}", settings, tmp_path, clock=clock, confirm=lambda msg: False)
+    # closing the backend holds the measured pose for 0.1 s; nothing else is ever commanded
+    cmds = [r for r in mod.instances[-1].records if r.name == "setArmCmd"]
+    assert all(np.array_equal(c.args[0], mod.initial_q) and not np.any(c.args[1]) for c in cmds)
+    assert all(r.args == (0.0, 0.0, 0.0) for r in mod.instances[-1].records if r.name == "setGripperCmd")
+    assert result.config["stopped"] and "did not confirm" in result.records[-1].reason
+
+
+def test_without_the_sdk_a_clear_message(scene, monkeypatch, tmp_path):
+    from uncle_exec.cli import main
+
+    monkeypatch.delitem(sys.modules, "unitree_arm_interface", raising=False)
+    monkeypatch.setattr(sys, "path", [p for p in sys.path if "doubles" not in p])
+    sc, _, rec = scene
+    with pytest.raises(UserError, match="z1_sdk") as exc:
+        run_real_harvest(sc, f"recorded:{rec}", RealHarvestSettings(dry_run=False), tmp_path)
+    assert "--dry-run" in str(exc.value)
+    assert main(["harvest", SCENARIO, "--backend", "z1", "--camera", f"recorded:{rec}", "--out", str(tmp_path / "o")]) == 2
+    assert not (tmp_path / "o").exists()
+
+
+def test_cli_dry_run_writes_the_simulated_log_format(scene, tmp_path, capsys):
+    from uncle_exec.cli import main
+
+    _, _, rec = scene
+    out = tmp_path / "run"
+    rc = main(["harvest", SCENARIO, "--backend", "z1", "--camera", f"recorded:{rec}", "--dry-run", "--method",
+               "centroid-partial", "--neighbours", "partial", "--passes", "1", "--out", str(out), "--json"])
+    assert rc == 0
+    doc = json.loads(capsys.readouterr().out)
+    lines = [json.loads(x) for x in (out / "harvest.jsonl").read_text().splitlines()]
+    summary = json.loads((out / "summary.json").read_text())
+    sim_keys = {"fruit_id", "pass_index", "order", "outcome", "reason", "attempted", "decision", "plan", "execution",
+                "obstacle_hits", "damage", "detached", "in_basket", "robot_time_s", "timings"}
+    assert lines and all(set(x) == sim_keys for x in lines)
+    assert set(summary) == {"config", "summary"} and summary["config"]["dry_run"] is True
+    assert summary["summary"]["n_fruit"] == doc["summary"]["n_fruit"] == 5
+    assert {x["outcome"] for x in lines} <= set(REAL_OUTCOMES)
+
+
+def test_bad_camera_and_realsense_without_handeye(scene, tmp_path):
+    sc, _, _ = scene
+    with pytest.raises(UserError, match="unknown camera"):
+        run_real_harvest(sc, "webcam", RealHarvestSettings(), tmp_path)
+    with pytest.raises(UserError, match="--handeye"):
+        run_real_harvest(sc, "realsense", RealHarvestSettings(), tmp_path)
+    with pytest.raises(UserError, match="not a recording"):
+        run_real_harvest(sc, f"recorded:{tmp_path}", RealHarvestSettings(method="centroid-partial"), tmp_path)

@@ -1,0 +1,163 @@
+"""Grasp variants for tight spots, and a cheap gripper-only screen that ranks them before any IK.
+
+Frames: every pose here is a TCP pose in the robot base frame (x jaw-closing, z approach, origin at the
+jaw centre), distances in m, angles in rad.
+
+A blocked centroid grasp can often be saved by turning the jaw about its approach axis (*roll*) or by
+approaching the same grasp centre slightly from the side or from above / below (*tilt*). The paper's
+constraints bound both: the approach stays within ``acos(min_approach_dot)`` of the given one (θ_dot =
+0.7, about 45°) and the jaw axis of a changed grasp stays off the vertical (|x · z_world| ≤ θ_vert = 0.5).
+
+:class:`GripperScreen` sweeps only the wrist link and the gripper (palm, fingers at the planned
+opening) along a variant's straight approach / lift / retreat lines and returns the smallest exact (coal)
+distance to the modelled obstacles. The gripper is part of the robot, so a variant whose gripper
+already comes closer than the planner's margin cannot pass the full check and is skipped without IK;
+the others are tried in an order that prefers the given grasp and, when it is tight, more room.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..robot import RobotModel
+from .collision import CollisionWorld
+from .obstacles import rounding_radius
+
+ROOMY = 0.003
+"""m beyond the margin: a variant with at least this much gripper clearance keeps its place in the order;
+tighter ones are tried after it, the roomiest first."""
+
+
+@dataclass(frozen=True)
+class GraspVariant:
+    """One way to execute a grasp: ``roll`` about the approach axis, ``yaw`` about world z through the
+    grasp centre, ``pitch`` about the jaw axis [rad]; ``T_world`` (4, 4) the resulting TCP pose."""
+
+    roll: float
+    yaw: float
+    pitch: float
+    T_world: np.ndarray
+
+    @property
+    def tilted(self) -> bool:
+        return self.yaw != 0.0 or self.pitch != 0.0
+
+    def label(self) -> str:
+        s = f"roll {self.roll:+.2f}"
+        return s + (f", yaw {self.yaw:+.2f}, pitch {self.pitch:+.2f} rad" if self.tilted else " rad")
+
+
+def _rot(axis: int, angle: float) -> np.ndarray:
+    c, s = np.cos(angle), np.sin(angle)
+    i, j = [(1, 2), (2, 0), (0, 1)][axis]
+    R = np.eye(3)
+    R[i, i] = R[j, j] = c
+    R[i, j], R[j, i] = -s, s
+    return R
+
+
+def grasp_variants(T_world_grasp: np.ndarray, rolls: list[float], tilts: list[float], max_jaw_vertical: float,
+                   min_approach_dot: float) -> list[GraspVariant]:
+    """Variants of the world TCP pose ``T_world_grasp`` (4, 4), in order of preference.
+
+    The untilted grasp first with every roll (in the order given), then each tilt magnitude in
+    ``tilts`` as yaw ± and pitch ±, each with every roll. Variants other than the given grasp must keep
+    |jaw · z| ≤ ``max_jaw_vertical`` and approach · given approach ≥ ``min_approach_dot``.
+    """
+    T0 = np.asarray(T_world_grasp, dtype=float)
+    a0 = T0[:3, 2]
+    tilt_pairs = [(0.0, 0.0)] + [p for t in tilts if t != 0.0 for p in ((t, 0.0), (-t, 0.0), (0.0, t), (0.0, -t))]
+    out = []
+    for yaw, pitch in tilt_pairs:
+        R = _rot(2, yaw) @ T0[:3, :3] @ _rot(0, pitch)
+        for roll in rolls:
+            T = np.eye(4)
+            T[:3, :3] = R @ _rot(2, roll)
+            T[:3, 3] = T0[:3, 3]
+            given = roll == 0.0 and yaw == 0.0 and pitch == 0.0
+            if not given and (abs(T[2, 0]) > max_jaw_vertical or float(T[:3, 2] @ a0) < min_approach_dot - 1e-12):
+                continue
+            out.append(GraspVariant(float(roll), float(yaw), float(pitch), T))
+    return out
+
+
+class GripperScreen:
+    """Exact distance from the swept wrist + gripper to the modelled obstacles (base frame).
+
+    Args:
+        world: the query's collision world (its finger opening and obstacles are used).
+        ignore: obstacle names left out (the target fruit and its own stem: the fingers close on them).
+    """
+
+    def __init__(self, world: CollisionWorld, ignore: tuple[str, ...] = ()):
+        import coal
+
+        robot: RobotModel = world.robot
+        geo = world.geo
+        T_tcp_j6 = np.linalg.inv(world.tcp_in_j6)
+        self._coal = coal
+        self.world = world
+        self.parts = []  # (geometry, T_tcp_part (4, 4))
+        sph_c, sph_r, sph_part = [], [], []
+        for gi, go in enumerate(robot.geom_model.geometryObjects):
+            if int(go.parentJoint) != 6:
+                continue
+            sel = geo.all_spheres.geom == gi
+            sph_c.append(geo.all_spheres.centre[sel] @ T_tcp_j6[:3, :3].T + T_tcp_j6[:3, 3])
+            sph_r.append(geo.all_spheres.radius[sel])
+            sph_part.append(np.full(int(sel.sum()), len(self.parts)))
+            self.parts.append((go.geometry, T_tcp_j6 @ geo.placements[gi]))
+        self.sph_c, self.sph_r, self.sph_part = np.concatenate(sph_c), np.concatenate(sph_r), np.concatenate(sph_part)
+        self.reach = float((np.linalg.norm(self.sph_c, axis=1) + self.sph_r).max())  # about the TCP
+        self.active = np.array([o.spec.name not in ignore for o in world.obstacles], dtype=bool)
+        self.rounding = np.array([rounding_radius(o.spec) for o in world.obstacles])
+        self.req = coal.DistanceRequest()
+
+    def clearance(self, poses: np.ndarray, cap: float, stop_below: float = -np.inf) -> float:
+        """Smallest distance [m] (negative = penetration) of the gripper at TCP poses ``poses`` (n, 4, 4)
+        to the obstacles, or ``cap`` when it is at least that; returns early once below ``stop_below``.
+
+        The gripper's covering spheres against the obstacles' distance lower bounds decide which
+        (pose, part, obstacle) triples can come within ``cap``; coal measures those exactly."""
+        coal = self._coal
+        if not self.active.any():
+            return cap
+        n, S, P = len(poses), len(self.sph_r), len(self.parts)
+        w = self.world
+        # bounding spheres first: (pose, obstacle) pairs that can come within `cap` at all
+        gap = np.linalg.norm(poses[:, None, :3, 3] - w.obs_centres[None], axis=2) - w.obs_radii[None] - self.reach
+        pk, pm = np.nonzero((gap < cap) & self.active[None])
+        if len(pk) == 0:
+            return cap
+        C = np.einsum("nij,sj->nsi", poses[:, :3, :3], self.sph_c) + poses[:, None, :3, 3]  # (n, S, 3)
+        lb = w.obs_set.pair_bounds(C[pk].reshape(-1, 3), np.repeat(pm, S)).reshape(len(pk), S) - self.sph_r[None]
+        part_lb = np.full((n, P, len(w.obstacles)), np.inf)
+        for k in range(P):
+            part_lb[pk, k, pm] = lb[:, self.sph_part == k].min(axis=1)
+        ks, ps, ms = np.nonzero(part_lb < cap)
+        best = cap
+        for i in np.argsort(part_lb[ks, ps, ms], kind="stable"):  # most likely close first
+            if part_lb[ks[i], ps[i], ms[i]] >= best:
+                continue
+            geom, T_tp = self.parts[ps[i]]
+            T = poses[ks[i]] @ T_tp
+            ob = self.world.obstacles[ms[i]]
+            d = coal.distance(geom, coal.Transform3s(T[:3, :3], T[:3, 3]), ob.shape, ob.transform, self.req,
+                              coal.DistanceResult()) - self.rounding[ms[i]]
+            if d < best:
+                best = float(d)
+                if best < stop_below:
+                    return best
+        return best
+
+
+def line_poses(T_a: np.ndarray, T_b: np.ndarray, step: float) -> np.ndarray:
+    """(n, 4, 4) poses from ``T_a`` to ``T_b`` (positions interpolated every ≤ ``step`` m, rotation of T_b)."""
+    d = float(np.linalg.norm(T_b[:3, 3] - T_a[:3, 3]))
+    n = max(1, int(np.ceil(d / step)))
+    out = np.repeat(T_b[None], n + 1, axis=0)
+    s = np.linspace(0.0, 1.0, n + 1)[:, None]
+    out[:, :3, 3] = T_a[:3, 3] + s * (T_b[:3, 3] - T_a[:3, 3])
+    return out
