@@ -27,3 +27,16 @@ def test_centroid_partial_grasps_the_partial_centroid_without_completion():
 def test_extra_strategy_is_not_part_of_the_ablation_six():
     assert "centroid-partial" not in STRATEGIES and len(STRATEGIES) == 6
     assert resolve_strategy("Centroid (Partial)").name == "centroid-partial"
+
+
+def test_centroid_grasp_width_falls_back_to_the_cloud_extent():
+    """A shell with no point on the closing line still gets the jaw width of its extent along x."""
+    from uncle_exec.grasping.sampler import centroid_grasp
+
+    rng = np.random.default_rng(0)
+    # four clusters at y = ±2 cm, z = ±1 cm: the closing line (along y, through the centroid at z = 0) misses them all
+    corners = np.array([[0.0, sy * 0.02, sz * 0.01] for sy in (-1, 1) for sz in (-1, 1)])
+    pts = np.repeat(corners, 50, axis=0) + rng.normal(0, 2e-4, (200, 3)) + np.array([0.5, 0, 0.9])
+    g = centroid_grasp(pts, np.array([1.0, 0.0, 0.0]))
+    assert np.allclose(np.abs(g.poses[0][:3, 0]), [0, 1, 0], atol=1e-9)
+    assert 0.038 < g.widths[0] < 0.042

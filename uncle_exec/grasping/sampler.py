@@ -195,7 +195,7 @@ def centroid_grasp(points: np.ndarray, frontal: np.ndarray, contact_radius: floa
 
     x = normalise(frontal × z_world) (horizontal, perpendicular to the approach); if ``frontal`` is vertical,
     x = world x. Contacts: the cloud's extreme points along ±x among points within ``contact_radius`` of the
-    closing line (the centroid itself when none); width = their distance. Score 1.
+    closing line (else the cloud's robust extent along ±x); width = their distance. Score 1.
 
     Returns:
         A :class:`GraspSet` with one grasp.
@@ -213,6 +213,10 @@ def centroid_grasp(points: np.ndarray, frontal: np.ndarray, contact_radius: floa
 
     contacts, ok = find_contacts(GraspSet(pose, np.zeros(1), np.ones(1), np.zeros((1, 2, 3))), pts, contact_radius)
     if not ok[0]:
-        contacts = np.stack([c, c])[None]
+        # no surface point on the closing line (a thin partial shell): the jaws close on the cloud's
+        # extent along x, measured robustly (2nd to 98th percentile)
+        proj = (pts - c) @ x
+        half = 0.5 * float(np.percentile(proj, 98) - np.percentile(proj, 2))
+        contacts = np.stack([c - half * x, c + half * x])[None]
     width = np.linalg.norm(contacts[:, 1] - contacts[:, 0], axis=1)
     return GraspSet(pose, width, np.ones(1), contacts)

@@ -110,7 +110,10 @@ class GripperScreen:
             sph_part.append(np.full(int(sel.sum()), len(self.parts)))
             self.parts.append((go.geometry, T_tcp_j6 @ geo.placements[gi]))
         self.sph_c, self.sph_r, self.sph_part = np.concatenate(sph_c), np.concatenate(sph_r), np.concatenate(sph_part)
-        self.reach = float((np.linalg.norm(self.sph_c, axis=1) + self.sph_r).max())  # about the TCP
+        # one bounding sphere per part (TCP frame) from its covering spheres
+        self.part_c = np.array([self.sph_c[self.sph_part == k].mean(axis=0) for k in range(len(self.parts))])
+        self.part_r = np.array([(np.linalg.norm(self.sph_c[self.sph_part == k] - self.part_c[k], axis=1)
+                                 + self.sph_r[self.sph_part == k]).max() for k in range(len(self.parts))])
         self.active = np.array([o.spec.name not in ignore for o in world.obstacles], dtype=bool)
         self.rounding = np.array([rounding_radius(o.spec) for o in world.obstacles])
         self.req = coal.DistanceRequest()
@@ -119,23 +122,22 @@ class GripperScreen:
         """Smallest distance [m] (negative = penetration) of the gripper at TCP poses ``poses`` (n, 4, 4)
         to the obstacles, or ``cap`` when it is at least that; returns early once below ``stop_below``.
 
-        The gripper's covering spheres against the obstacles' distance lower bounds decide which
-        (pose, part, obstacle) triples can come within ``cap``; coal measures those exactly."""
+        Each part's bounding sphere against the obstacles' bounding spheres and distance lower bounds
+        decides which (pose, part, obstacle) triples can come within ``cap``; coal measures those exactly."""
         coal = self._coal
         if not self.active.any():
             return cap
-        n, S, P = len(poses), len(self.sph_r), len(self.parts)
+        n, P, M = len(poses), len(self.parts), len(self.world.obstacles)
         w = self.world
-        # bounding spheres first: (pose, obstacle) pairs that can come within `cap` at all
-        gap = np.linalg.norm(poses[:, None, :3, 3] - w.obs_centres[None], axis=2) - w.obs_radii[None] - self.reach
-        pk, pm = np.nonzero((gap < cap) & self.active[None])
-        if len(pk) == 0:
+        # 1. each part's bounding sphere against each obstacle's bounding sphere
+        Cp = np.einsum("nij,pj->npi", poses[:, :3, :3], self.part_c) + poses[:, None, :3, 3]  # (n, P, 3)
+        gap = np.linalg.norm(Cp[:, :, None] - w.obs_centres[None, None], axis=3) - w.obs_radii - self.part_r[:, None]
+        ks, ps, ms = np.nonzero((gap < cap) & self.active)
+        if len(ks) == 0:
             return cap
-        C = np.einsum("nij,sj->nsi", poses[:, :3, :3], self.sph_c) + poses[:, None, :3, 3]  # (n, S, 3)
-        lb = w.obs_set.pair_bounds(C[pk].reshape(-1, 3), np.repeat(pm, S)).reshape(len(pk), S) - self.sph_r[None]
-        part_lb = np.full((n, P, len(w.obstacles)), np.inf)
-        for k in range(P):
-            part_lb[pk, k, pm] = lb[:, self.sph_part == k].min(axis=1)
+        # 2. the part's bounding sphere against the obstacle's distance lower bound
+        part_lb = np.full((n, P, M), np.inf)
+        part_lb[ks, ps, ms] = w.obs_set.pair_bounds(Cp[ks, ps], ms) - self.part_r[ps]
         ks, ps, ms = np.nonzero(part_lb < cap)
         best = cap
         for i in np.argsort(part_lb[ks, ps, ms], kind="stable"):  # most likely close first
