@@ -38,6 +38,9 @@ def on_polyline_distance(q: np.ndarray, wp: np.ndarray) -> np.ndarray:
     best = np.full(len(q), np.inf)
     for a, b in zip(wp[:-1], wp[1:]):
         d = b - a
+        if d @ d == 0.0:  # repeated waypoint (e.g. both clipped to a joint limit): distance to the point
+            best = np.minimum(best, np.linalg.norm(q - a, axis=1))
+            continue
         s = np.clip((q - a) @ d / (d @ d), 0.0, 1.0)
         best = np.minimum(best, np.linalg.norm(q - a - np.outer(s, d), axis=1))
     return best

@@ -118,15 +118,16 @@ class GripperScreen:
         self.rounding = np.array([rounding_radius(o.spec) for o in world.obstacles])
         self.req = coal.DistanceRequest()
 
-    def clearance(self, poses: np.ndarray, cap: float, stop_below: float = -np.inf) -> float:
+    def clearance(self, poses: np.ndarray, cap: float, stop_below: float = -np.inf) -> tuple[float, str | None]:
         """Smallest distance [m] (negative = penetration) of the gripper at TCP poses ``poses`` (n, 4, 4)
-        to the obstacles, or ``cap`` when it is at least that; returns early once below ``stop_below``.
+        to the obstacles, or ``cap`` when it is at least that, and the nearest obstacle's name (None at
+        ``cap``); returns early once below ``stop_below``.
 
         Each part's bounding sphere against the obstacles' bounding spheres and distance lower bounds
         decides which (pose, part, obstacle) triples can come within ``cap``; coal measures those exactly."""
         coal = self._coal
         if not self.active.any():
-            return cap
+            return cap, None
         n, P, M = len(poses), len(self.parts), len(self.world.obstacles)
         w = self.world
         # 1. each part's bounding sphere against each obstacle's bounding sphere
@@ -134,12 +135,12 @@ class GripperScreen:
         gap = np.linalg.norm(Cp[:, :, None] - w.obs_centres[None, None], axis=3) - w.obs_radii - self.part_r[:, None]
         ks, ps, ms = np.nonzero((gap < cap) & self.active)
         if len(ks) == 0:
-            return cap
+            return cap, None
         # 2. the part's bounding sphere against the obstacle's distance lower bound
         part_lb = np.full((n, P, M), np.inf)
         part_lb[ks, ps, ms] = w.obs_set.pair_bounds(Cp[ks, ps], ms) - self.part_r[ps]
         ks, ps, ms = np.nonzero(part_lb < cap)
-        best = cap
+        best, near = cap, None
         for i in np.argsort(part_lb[ks, ps, ms], kind="stable"):  # most likely close first
             if part_lb[ks[i], ps[i], ms[i]] >= best:
                 continue
@@ -149,10 +150,10 @@ class GripperScreen:
             d = coal.distance(geom, coal.Transform3s(T[:3, :3], T[:3, 3]), ob.shape, ob.transform, self.req,
                               coal.DistanceResult()) - self.rounding[ms[i]]
             if d < best:
-                best = float(d)
+                best, near = float(d), ob.spec.name
                 if best < stop_below:
-                    return best
-        return best
+                    break
+        return best, near
 
 
 def line_poses(T_a: np.ndarray, T_b: np.ndarray, step: float) -> np.ndarray:

@@ -229,11 +229,13 @@ def plan_pick(scene: PlanningScene, target_fruit_id: int, grasp, profile: Planne
 
     # 1-2. pre-grasp IK and the straight approach / lift / retreat lines, for the grasp and its variants
     # (rolls, then tilts), screened gripper-only first so that blocked variants cost no IK
-    first_failure = None
     tried: list[tuple[str, tuple]] = []
-    screened_out: list[str] = []
+    screened_out: list[tuple[str, tuple]] = []
     screen = GripperScreen(world, ignore=held) if world.obstacles else None
-    for var in _ordered_variants(T_grasp, T_bw, profile, screen, world, screened_out, stats):
+    q_pre = None
+    for var in _ordered_variants(T_grasp, T_bw, profile, screen, world, screened_out):
+        if var.tilted and tried and not screened_out and not any(g[1] in COLLISION_REASONS for _, g in tried):
+            break  # tilts are for tight spots: an out-of-reach or joint-limited grasp stays one when tilted
         poses = {k: T_bw @ v for k, v in grasp_poses(var.T_world, profile).items()}
         got = _grasp_side(robot, world, poses, q_start, profile, ctx_transit, ctx_approach, ctx_held, stats, timings,
                           diagnose=True)
@@ -241,20 +243,17 @@ def plan_pick(scene: PlanningScene, target_fruit_id: int, grasp, profile: Planne
             q_pre, segs = got
             T_grasp = var.T_world
             break
-        first_failure = first_failure or got
         tried.append((var.label(), got))
         if got[1] == "timeout" or time.perf_counter() - t_start > profile.time_budget:
             return fail(got[0], "timeout", f"budget {profile.time_budget:.2f} s spent")
-    else:
-        if not tried:
-            return fail("approach", "in_collision", f"the gripper hits an obstacle in every one of "
-                        f"{len(screened_out)} grasp variants ({screened_out[0]})")
+    if q_pre is None:
         # report the attempt that got furthest (pregrasp < approach < lift < retreat), and how the others ended
+        every = tried + screened_out
         depth = {"pregrasp": 0, "approach": 1, "lift": 2, "retreat": 3}
-        label, (stage, reason, detail) = max(tried, key=lambda rt: depth.get(rt[1][0], -1))
-        others = sorted({f"{st}:{rs}" for _, (st, rs, _) in tried})
-        extra = f", {len(screened_out)} screened out (gripper blocked)" if screened_out else ""
-        return fail(stage, reason, f"{detail} ({label}; {len(tried)} variants tried: {', '.join(others)}{extra})")
+        label, (stage, reason, detail) = max(every, key=lambda rt: depth.get(rt[1][0], -1))
+        others = sorted({f"{st}:{rs}" for _, (st, rs, _) in every})
+        extra = f", {len(screened_out)} of them by the gripper screen" if screened_out else ""
+        return fail(stage, reason, f"{detail} ({label}; {len(every)} grasp variants failed: {', '.join(others)}{extra})")
 
     # 3. transit to the pre-grasp
     t0 = time.perf_counter()
@@ -274,38 +273,51 @@ def plan_pick(scene: PlanningScene, target_fruit_id: int, grasp, profile: Planne
     )
 
 
+COLLISION_REASONS = ("in_collision", "goal_in_collision")
+
 SCREEN_STEP = 0.005
 """m between the gripper poses screened along a variant's lines (the full check comes after)."""
 
 
 def _ordered_variants(T_grasp, T_bw, profile: PlannerProfile, screen, world: CollisionWorld,
-                      screened_out: list[str], stats: CheckStats):
+                      screened_out: list[tuple[str, tuple]]):
     """Yield the grasp variants worth an IK, best first.
 
-    Variants come in :func:`grasp_variants` order; each is screened (gripper-only, exact distances) on
-    its approach / lift / retreat lines. One whose gripper comes closer than the margin is skipped (its
-    label goes to ``screened_out``); one with ``ROOMY`` more room is yielded at once; tighter ones wait
-    and are yielded after the roomy ones, the roomiest first.
+    Variants come in :func:`grasp_variants` order; each is screened (gripper-only, exact distances) at
+    its pre-grasp pose and along its approach / lift / retreat lines. One whose gripper comes closer
+    than the margin is skipped and recorded in ``screened_out`` as (label, (stage, reason, detail)), like
+    a failed attempt; one with ``ROOMY`` more room is yielded at once; tighter ones wait and are yielded
+    after the roomy ones, the roomiest first. Every untilted variant comes before every tilted one.
     """
     variants = grasp_variants(T_grasp, grasp_rolls(profile), list(profile.approach_tilts), profile.max_jaw_vertical,
                               profile.min_approach_dot)
     if screen is None:
         yield from variants
         return
-    tight: list[tuple[float, int, GraspVariant]] = []
-    for i, var in enumerate(variants):
-        W = {k: T_bw @ v for k, v in grasp_poses(var.T_world, profile).items()}
-        poses = np.concatenate([line_poses(W["pregrasp"], W["grasp"], SCREEN_STEP),
-                                line_poses(W["grasp"], W["lift"], SCREEN_STEP), line_poses(W["lift"], W["retreat"], SCREEN_STEP)])
-        c = screen.clearance(poses, cap=world.eff_margin + ROOMY, stop_below=world.margin)
-        if c < world.margin:
-            screened_out.append(var.label())
-        elif c >= world.eff_margin + ROOMY:
+    cap = world.eff_margin + ROOMY
+    for group in ([v for v in variants if not v.tilted], [v for v in variants if v.tilted]):
+        tight: list[tuple[float, int, GraspVariant]] = []
+        for i, var in enumerate(group):
+            W = {k: T_bw @ v for k, v in grasp_poses(var.T_world, profile).items()}
+            parts = (("pregrasp", "goal_in_collision", W["pregrasp"][None]),
+                     ("approach", "in_collision", line_poses(W["pregrasp"], W["grasp"], SCREEN_STEP)),
+                     ("lift", "in_collision", line_poses(W["grasp"], W["lift"], SCREEN_STEP)),
+                     ("retreat", "in_collision", line_poses(W["lift"], W["retreat"], SCREEN_STEP)))
+            c = cap
+            for stage, reason, poses in parts:
+                ci, near = screen.clearance(poses, cap=cap, stop_below=world.margin)
+                if ci < world.margin:
+                    where = "pre-grasp pose" if stage == "pregrasp" else f"{stage} line"
+                    screened_out.append((var.label(), (stage, reason, f"gripper at the {where} hits {near}")))
+                    break
+                c = min(c, ci)
+            else:
+                if c >= cap:
+                    yield var
+                else:
+                    tight.append((-c, i, var))
+        for _, _, var in sorted(tight, key=lambda t: (t[0], t[1])):
             yield var
-        else:
-            tight.append((-c, i, var))
-    for _, _, var in sorted(tight, key=lambda t: (t[0], t[1])):
-        yield var
 
 
 def grasp_rolls(profile: PlannerProfile) -> list[float]:

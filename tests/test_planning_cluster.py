@@ -1,0 +1,207 @@
+"""Fruit-aware planning in clustered scenes: tight fruit obstacles, grasp variants, the gripper screen,
+and plans checked against the true fruit bodies."""
+
+from __future__ import annotations
+
+import coal
+import numpy as np
+import pytest
+from scipy.spatial import ConvexHull
+
+from uncle_exec.geometry import invert_pose, make_pose, transform_points
+from uncle_exec.planning import CollisionWorld, PlanFailure, fruit_obstacles_from_cloud, load_profile, plan_pick
+from uncle_exec.planning.grasp_screen import GripperScreen, grasp_variants, line_poses
+from uncle_exec.planning.obstacles import ObstacleSet, coal_shape, rounding_radius
+from uncle_exec.planning.pick import PlanningScene, grasp_poses, grasp_rolls
+from uncle_exec.planning.verify import recheck_plan
+from uncle_exec.planning.world_scene import CentroidGrasp, body_labels, centroid_grasp, fruit_centre
+from uncle_exec.robot import RobotModel
+from uncle_exec.world.fruit import sample_shape
+
+
+@pytest.fixture(scope="module")
+def robot() -> RobotModel:
+    return RobotModel.load()
+
+
+def _coal_distance(spec, q: np.ndarray) -> float:
+    """Exact distance [m] from point q to the (rounded) obstacle ``spec`` (negative inside the polytope)."""
+    d = coal.distance(coal.Sphere(1e-9), coal.Transform3s(np.eye(3), q), coal_shape(spec),
+                      coal.Transform3s(spec.pose[:3, :3], spec.pose[:3, 3]), coal.DistanceRequest(), coal.DistanceResult())
+    return d - rounding_radius(spec)
+
+
+# ---------------------------------------------------------------- the fruit obstacle
+def test_hull_obstacle_holds_the_fruit_and_is_far_smaller_than_the_ellipsoid():
+    """Against the fruit's own mesh: the rounded hull of 400 surface points contains every mesh vertex
+    with a 2 mm clearance, and is much tighter than the PCA ellipsoid that holds every point."""
+    rng = np.random.default_rng(3)
+    for _ in range(3):
+        shape = sample_shape(rng)
+        T = make_pose((0.4, 0.05, 0.9))
+        verts, _ = shape.mesh()
+        mesh_w = transform_points(T, verts)
+        cloud = transform_points(T, shape.surface_points(400, rng))
+        hull = fruit_obstacles_from_cloud(cloud, 0, "hull", clearance=0.002)
+        ell = fruit_obstacles_from_cloud(cloud, 0, "ellipsoid", clearance=0.0)
+        assert rounding_radius(hull) == pytest.approx(0.002)
+        worst = max(_coal_distance(hull, v) for v in mesh_w[:: max(1, len(mesh_w) // 150)])
+        assert worst <= 0.0, f"a mesh vertex lies {worst * 1000:.2f} mm outside the rounded hull"
+        v_mesh = ConvexHull(mesh_w).volume
+        v_ell = 4.0 / 3.0 * np.pi * float(np.prod(ell.size))
+        v_hull = ConvexHull(hull.vertices).volume
+        assert v_ell > 1.25 * v_mesh  # the ellipsoid holding every point is the source of the excess
+        assert 0.9 * v_mesh < v_hull <= v_mesh * (1 + 1e-9)
+
+
+def test_rounded_hull_is_an_exact_offset():
+    """A cube cloud rounded by r: face points r − 0.2 mm out collide, r + 0.2 mm out do not, and the
+    distance lower bounds never exceed coal's distance."""
+    a, r = 0.01, 0.003
+    cube = np.array([[x, y, z] for x in (-a, a) for y in (-a, a) for z in (-a, a)]) + [0.3, 0.0, 0.8]
+    spec = fruit_obstacles_from_cloud(cube, 1, "hull", clearance=r)
+    c = cube.mean(axis=0)
+    assert _coal_distance(spec, c + [a + r - 2e-4, 0, 0]) < 0 < _coal_distance(spec, c + [a + r + 2e-4, 0, 0])
+    corner = c + (a + (r + 2e-4) / np.sqrt(3)) * np.ones(3)  # just outside the rounded corner
+    assert _coal_distance(spec, corner) > 0
+    rng = np.random.default_rng(0)
+    pts = c + rng.uniform(-0.05, 0.05, size=(300, 3))
+    bounds = ObstacleSet([spec], spec.pose[None]).all_bounds(pts)[:, 0]
+    exact = np.array([_coal_distance(spec, q) for q in pts])
+    outside = exact > 0
+    assert np.all(bounds[outside] <= exact[outside] + 1e-6)  # coal's GJK tolerance
+
+
+def test_kdop_bound_of_a_large_hull_is_a_lower_bound():
+    rng = np.random.default_rng(1)
+    shape = sample_shape(rng)
+    cloud = transform_points(make_pose((0.2, -0.1, 0.7)), shape.surface_points(400, rng))
+    spec = fruit_obstacles_from_cloud(cloud, 2, "hull", clearance=0.001)
+    assert len(spec.vertices) > 100  # uses the support-plane bound, not the facets
+    pts = cloud.mean(axis=0) + rng.uniform(-0.06, 0.06, size=(300, 3))
+    bounds = ObstacleSet([spec], spec.pose[None]).all_bounds(pts)[:, 0]
+    exact = np.array([_coal_distance(spec, q) for q in pts])
+    outside = exact > 0
+    assert outside.sum() > 100 and np.all(bounds[outside] <= exact[outside] + 1e-9)
+
+
+# ---------------------------------------------------------------- grasp variants and the screen
+def test_grasp_variants_respect_the_papers_limits():
+    T0 = centroid_grasp(np.array([0.45, 0.1, 0.95]), make_pose((0, 0, 0.75)), 0.03, pitch=0.2).pose
+    prof = load_profile("fruit_aware")
+    vs = grasp_variants(T0, grasp_rolls(prof), [0.25, 0.5, 0.9], prof.max_jaw_vertical, prof.min_approach_dot)
+    assert np.allclose(vs[0].T_world, T0) and not vs[0].tilted
+    assert any(v.tilted for v in vs)
+    assert all(abs(v.yaw) < 0.9 and abs(v.pitch) < 0.9 for v in vs)  # 0.9 rad is past θ_dot = 0.7
+    for v in vs:
+        R = v.T_world[:3, :3]
+        assert np.allclose(R.T @ R, np.eye(3), atol=1e-12) and np.linalg.det(R) > 0
+        assert np.allclose(v.T_world[:3, 3], T0[:3, 3])  # same grasp centre
+        assert abs(R[2, 0]) <= prof.max_jaw_vertical + 1e-12
+        assert R[:, 2] @ T0[:3, 2] >= prof.min_approach_dot - 1e-12
+
+
+def test_gripper_screen_matches_brute_force_coal(robot):
+    """The screen's pruned minimum equals the minimum of coal distances over every gripper part,
+    pose and obstacle (no pruning)."""
+    T_wb = make_pose((0.0, 0.0, 0.75))
+    rng = np.random.default_rng(4)
+    centre = np.array([0.45, 0.0, 0.95])
+    specs = []
+    for k, off in enumerate([(0.0, 0.045, 0.0), (0.0, -0.05, -0.01), (0.03, 0.0, -0.045)]):
+        shape = sample_shape(rng)
+        specs.append(fruit_obstacles_from_cloud(
+            transform_points(make_pose(centre + off), shape.surface_points(300, rng)), k + 1, "hull", 0.002))
+    world = CollisionWorld(robot, specs, T_wb, 0.0015, 0.002, finger_width=0.04)
+    screen = GripperScreen(world)
+    g = centroid_grasp(centre, T_wb, 0.03).pose
+    W = {k: invert_pose(T_wb) @ v for k, v in grasp_poses(g, load_profile("fruit_aware")).items()}
+    poses = line_poses(W["pregrasp"], W["grasp"], 0.005)
+    got, near = screen.clearance(poses, cap=1.0)
+    brute = min(
+        coal.distance(geom, coal.Transform3s(*(lambda T: (T[:3, :3], T[:3, 3]))(P @ T_tp)), ob.shape, ob.transform,
+                      coal.DistanceRequest(), coal.DistanceResult()) - rounding_radius(ob.spec)
+        for P in poses for geom, T_tp in screen.parts for ob in world.obstacles)
+    assert got == pytest.approx(brute, abs=1e-9) and near is not None
+    # below the margin somewhere ⇒ the full checker agrees that some pose is blocked
+    capped, _ = screen.clearance(poses, cap=0.01)
+    assert capped == pytest.approx(min(brute, 0.01), abs=1e-9)
+
+
+# ---------------------------------------------------------------- clustered scenes, planned and re-checked
+def _frontal_grasp(world, fid: int) -> CentroidGrasp:
+    """The centroid grasp the harvest makes: approach from the camera toward the fruit centre, jaws horizontal."""
+    c = fruit_centre(world, fid)
+    f = c - world.camera_spec().T_world_cam[:3, 3]
+    f /= np.linalg.norm(f)
+    x = np.cross(f, [0.0, 0.0, 1.0])
+    x /= np.linalg.norm(x)
+    T = np.eye(4)
+    T[:3, :3] = np.column_stack([x, np.cross(f, x), f])
+    T[:3, 3] = c
+    return CentroidGrasp(T, 0.03)
+
+
+def _truth_obstacles(world, target: int, prof):
+    specs = list(world.static_obstacle_specs())
+    if prof.models_kind("fruit"):
+        for f in world.fruits:
+            if f.fruit_id != target:
+                pts = world.gt_surface_points(f.fruit_id, 400, np.random.default_rng(f.fruit_id))
+                specs.append(fruit_obstacles_from_cloud(pts, f.fruit_id, prof.obstacle_representation, prof.clearance))
+    return specs
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_clustered_fruit_aware_plans_where_the_naive_path_is_clear(robot, seed):
+    """Every fruit of a clustered scene, all neighbours hanging, truth clouds: each naive plan that touches
+    no neighbour on the dense PyBullet re-check is matched by a fruit-aware plan (all but one at most),
+    and no fruit-aware plan touches a neighbour."""
+    from uncle_exec.world.scene import World
+
+    world = World.build("clustered", seed=seed)
+    try:
+        bodies = body_labels(world, ("static", "stem", "fruit"))
+        naive, aware = load_profile("naive"), load_profile("fruit_aware")
+        clear_naive, matched = 0, 0
+        for f in world.fruits:
+            fid = f.fruit_id
+            g = _frontal_grasp(world, fid)
+            allowed = {f"fruit_{fid}", f"peduncle_{fid}"}
+            check = {k: v for k, v in bodies.items() if k != f"peduncle_{fid}"}
+            plans = {}
+            for prof in (naive, aware):
+                scene = PlanningScene(robot, world.T_world_base, _truth_obstacles(world, fid, prof), robot.q_ready)
+                plans[prof.name] = plan_pick(scene, fid, g, prof)
+            pn, pa = plans["naive"], plans["fruit_aware"]
+            if not isinstance(pa, PlanFailure):
+                rep = recheck_plan(robot, world.arm, pa, check, target=f"fruit_{fid}")
+                bad = [c for c in rep.contacts if c.body not in allowed]
+                assert not bad, (seed, fid, bad[:3])
+            if isinstance(pn, PlanFailure):
+                continue
+            rep = recheck_plan(robot, world.arm, pn, check, target=f"fruit_{fid}")
+            if not any(c.body.startswith("fruit_") and c.body not in allowed for c in rep.contacts):
+                clear_naive += 1
+                matched += not isinstance(pa, PlanFailure)
+        assert clear_naive >= 1
+        assert matched >= clear_naive - 1, (seed, matched, clear_naive)
+    finally:
+        world.close()
+
+
+@pytest.mark.slow
+def test_clustered_harvest_fruit_aware_takes_what_naive_takes_cleanly():
+    """Whole harvests (centroid grasps, truth neighbour clouds): fruit-aware harvests all but at most one of
+    the fruit the naive run harvested without touching a neighbour, and touches no neighbour itself in
+    more than one attempt."""
+    from uncle_exec.harvest import HarvestSettings, run_harvest
+
+    for seed in (1, 2):
+        runs = {prof: run_harvest("clustered", HarvestSettings(method="centroid-partial", profile=prof, max_passes=1),
+                                  seed=seed, neighbour_clouds="truth") for prof in ("naive", "fruit_aware")}
+        clean = {r.fruit_id for r in runs["naive"].records if r.outcome == "success" and not r.obstacle_hits}
+        aware_ok = {r.fruit_id for r in runs["fruit_aware"].records if r.outcome == "success"}
+        assert len(runs["fruit_aware"].records) == 6  # every fruit accounted for
+        assert len(clean - aware_ok) <= 1, (seed, clean, aware_ok)
+        assert runs["fruit_aware"].summary.n_obstacle_hit_attempts <= 1
