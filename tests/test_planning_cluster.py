@@ -117,14 +117,14 @@ def test_gripper_screen_matches_brute_force_coal(robot):
     g = centroid_grasp(centre, T_wb, 0.03).pose
     W = {k: invert_pose(T_wb) @ v for k, v in grasp_poses(g, load_profile("fruit_aware")).items()}
     poses = line_poses(W["pregrasp"], W["grasp"], 0.005)
-    got, near = screen.clearance(poses, cap=1.0)
+    got, near, _ = screen.clearance(poses, cap=1.0)
     brute = min(
         coal.distance(geom, coal.Transform3s(*(lambda T: (T[:3, :3], T[:3, 3]))(P @ T_tp)), ob.shape, ob.transform,
                       coal.DistanceRequest(), coal.DistanceResult()) - rounding_radius(ob.spec)
         for P in poses for geom, T_tp in screen.parts for ob in world.obstacles)
     assert got == pytest.approx(brute, abs=1e-9) and near is not None
     # below the margin somewhere ⇒ the full checker agrees that some pose is blocked
-    capped, _ = screen.clearance(poses, cap=0.01)
+    capped, _, _ = screen.clearance(poses, cap=0.01)
     assert capped == pytest.approx(min(brute, 0.01), abs=1e-9)
 
 
@@ -152,42 +152,46 @@ def _truth_obstacles(world, target: int, prof):
     return specs
 
 
-@pytest.mark.parametrize("seed", [1, 2])
-def test_clustered_fruit_aware_plans_where_the_naive_path_is_clear(robot, seed):
-    """Every fruit of a clustered scene, all neighbours hanging, truth clouds: each naive plan that touches
-    no neighbour on the dense PyBullet re-check is matched by a fruit-aware plan (all but one at most),
+def test_clustered_fruit_aware_plans_where_the_naive_path_is_clear(robot):
+    """Every fruit of two clustered scenes, all neighbours hanging, truth clouds: the naive plans that touch
+    no neighbour on the dense PyBullet re-check are matched by fruit-aware plans (all but one at most),
     and no fruit-aware plan touches a neighbour."""
     from uncle_exec.world.scene import World
 
-    world = World.build("clustered", seed=seed)
-    try:
-        bodies = body_labels(world, ("static", "stem", "fruit"))
-        naive, aware = load_profile("naive"), load_profile("fruit_aware")
-        clear_naive, matched = 0, 0
-        for f in world.fruits:
-            fid = f.fruit_id
-            g = _frontal_grasp(world, fid)
-            allowed = {f"fruit_{fid}", f"peduncle_{fid}"}
-            check = {k: v for k, v in bodies.items() if k != f"peduncle_{fid}"}
-            plans = {}
-            for prof in (naive, aware):
-                scene = PlanningScene(robot, world.T_world_base, _truth_obstacles(world, fid, prof), robot.q_ready)
-                plans[prof.name] = plan_pick(scene, fid, g, prof)
-            pn, pa = plans["naive"], plans["fruit_aware"]
-            if not isinstance(pa, PlanFailure):
-                rep = recheck_plan(robot, world.arm, pa, check, target=f"fruit_{fid}")
-                bad = [c for c in rep.contacts if c.body not in allowed]
-                assert not bad, (seed, fid, bad[:3])
-            if isinstance(pn, PlanFailure):
-                continue
-            rep = recheck_plan(robot, world.arm, pn, check, target=f"fruit_{fid}")
-            if not any(c.body.startswith("fruit_") and c.body not in allowed for c in rep.contacts):
-                clear_naive += 1
-                matched += not isinstance(pa, PlanFailure)
-        assert clear_naive >= 1
-        assert matched >= clear_naive - 1, (seed, matched, clear_naive)
-    finally:
-        world.close()
+    naive, aware = load_profile("naive"), load_profile("fruit_aware")
+    clear_naive = matched = aware_planned = 0
+    for seed in (1, 2):
+        world = World.build("clustered", seed=seed)
+        try:
+            bodies = body_labels(world, ("static", "stem", "fruit"))
+            for f in world.fruits:
+                fid = f.fruit_id
+                g = _frontal_grasp(world, fid)
+                allowed = {f"fruit_{fid}", f"peduncle_{fid}"}
+                check = {k: v for k, v in bodies.items() if k != f"peduncle_{fid}"}
+                plans = {}
+                for prof in (naive, aware):
+                    scene = PlanningScene(robot, world.T_world_base, _truth_obstacles(world, fid, prof), robot.q_ready)
+                    plans[prof.name] = plan_pick(scene, fid, g, prof)
+                pn, pa = plans["naive"], plans["fruit_aware"]
+                if not isinstance(pa, PlanFailure):
+                    aware_planned += 1
+                    rep = recheck_plan(robot, world.arm, pa, check, target=f"fruit_{fid}")
+                    bad = [c for c in rep.contacts if c.body not in allowed]
+                    assert not bad, (seed, fid, bad[:3])
+                else:
+                    assert pa.stage and pa.reason in ("in_collision", "goal_in_collision", "joint_limits", "unreachable")
+                if isinstance(pn, PlanFailure):
+                    continue
+                rep = recheck_plan(robot, world.arm, pn, check, target=f"fruit_{fid}")
+                if not any(c.body.startswith("fruit_") and c.body not in allowed for c in rep.contacts):
+                    clear_naive += 1
+                    matched += not isinstance(pa, PlanFailure)
+        finally:
+            world.close()
+    assert clear_naive >= 3
+    assert matched >= clear_naive - 1, (matched, clear_naive)
+    assert aware_planned > clear_naive  # it also finds room (rolled / tilted) where the naive path touches
 
 
 @pytest.mark.slow

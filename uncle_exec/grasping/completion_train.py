@@ -36,7 +36,7 @@ class TrainConfig(StrictModel):
     seed: int = PAPER_SEED
     n_train: int = 5000
     n_val: int = 200
-    steps: int = 300
+    steps: int = 200
     batch_size: int = 16
     lr: float = 1e-3
     lr_decay: float = 0.7

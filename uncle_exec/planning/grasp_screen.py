@@ -118,42 +118,63 @@ class GripperScreen:
         self.rounding = np.array([rounding_radius(o.spec) for o in world.obstacles])
         self.req = coal.DistanceRequest()
 
-    def clearance(self, poses: np.ndarray, cap: float, stop_below: float = -np.inf) -> tuple[float, str | None]:
-        """Smallest distance [m] (negative = penetration) of the gripper at TCP poses ``poses`` (n, 4, 4)
-        to the obstacles, or ``cap`` when it is at least that, and the nearest obstacle's name (None at
-        ``cap``); returns early once below ``stop_below``.
+    def bounds(self, poses: np.ndarray, cap: float) -> np.ndarray:
+        """(n, P, M) lower bounds [m] of the distance from each gripper part at TCP poses ``poses`` (n, 4, 4)
+        to each obstacle (inf where it is at least ``cap`` or the obstacle is ignored).
 
-        Each part's bounding sphere against the obstacles' bounding spheres and distance lower bounds
-        decides which (pose, part, obstacle) triples can come within ``cap``; coal measures those exactly."""
-        coal = self._coal
-        if not self.active.any():
-            return cap, None
+        Each part's bounding sphere against the obstacles' bounding spheres, then against their distance
+        lower bounds; vectorised over every pose at once."""
         n, P, M = len(poses), len(self.parts), len(self.world.obstacles)
         w = self.world
-        # 1. each part's bounding sphere against each obstacle's bounding sphere
+        out = np.full((n, P, M), np.inf)
+        if M == 0 or not self.active.any():
+            return out
+        # 0. obstacles that can come near the sweep at all (one sphere around every pose's gripper)
+        P_tcp = poses[:, :3, 3]
+        mid = P_tcp.mean(axis=0)
+        swept_r = float(np.linalg.norm(P_tcp - mid, axis=1).max()) + float((np.linalg.norm(self.part_c, axis=1)
+                                                                            + self.part_r).max())
+        cols = np.nonzero(self.active & (np.linalg.norm(w.obs_centres - mid, axis=1) - w.obs_radii < swept_r + cap))[0]
+        if len(cols) == 0:
+            return out
         Cp = np.einsum("nij,pj->npi", poses[:, :3, :3], self.part_c) + poses[:, None, :3, 3]  # (n, P, 3)
-        gap = np.linalg.norm(Cp[:, :, None] - w.obs_centres[None, None], axis=3) - w.obs_radii - self.part_r[:, None]
-        ks, ps, ms = np.nonzero((gap < cap) & self.active)
-        if len(ks) == 0:
-            return cap, None
-        # 2. the part's bounding sphere against the obstacle's distance lower bound
-        part_lb = np.full((n, P, M), np.inf)
-        part_lb[ks, ps, ms] = w.obs_set.pair_bounds(Cp[ks, ps], ms) - self.part_r[ps]
+        gap = np.linalg.norm(Cp[:, :, None] - w.obs_centres[cols][None, None], axis=3) - w.obs_radii[cols] \
+            - self.part_r[:, None]
+        ks, ps, mc = np.nonzero(gap < cap)
+        ms = cols[mc]
+        if len(ks):
+            lb = w.obs_set.pair_bounds(Cp[ks, ps], ms) - self.part_r[ps]
+            keep = lb < cap
+            out[ks[keep], ps[keep], ms[keep]] = lb[keep]
+        return out
+
+    def clearance(self, poses: np.ndarray, cap: float, stop_below: float = -np.inf,
+                  part_lb: np.ndarray | None = None) -> tuple[float, str | None, int]:
+        """Smallest distance [m] (negative = penetration) of the gripper at TCP poses ``poses`` (n, 4, 4)
+        to the obstacles, or ``cap`` when it is at least that; the nearest obstacle's name and the pose
+        index (None and −1 at ``cap``). Returns early once below ``stop_below``.
+
+        :meth:`bounds` (or the given ``part_lb`` of these poses) decides which (pose, part, obstacle)
+        triples can come within ``cap``; coal measures those exactly, the likeliest first."""
+        coal = self._coal
+        if part_lb is None:
+            part_lb = self.bounds(poses, cap)
         ks, ps, ms = np.nonzero(part_lb < cap)
-        best, near = cap, None
-        for i in np.argsort(part_lb[ks, ps, ms], kind="stable"):  # most likely close first
-            if part_lb[ks[i], ps[i], ms[i]] >= best:
-                continue
+        best, near, at = cap, None, -1
+        lbs = part_lb[ks, ps, ms]
+        for i in np.argsort(lbs, kind="stable"):
+            if lbs[i] >= best:
+                break  # sorted: no later triple can come closer
             geom, T_tp = self.parts[ps[i]]
             T = poses[ks[i]] @ T_tp
             ob = self.world.obstacles[ms[i]]
             d = coal.distance(geom, coal.Transform3s(T[:3, :3], T[:3, 3]), ob.shape, ob.transform, self.req,
                               coal.DistanceResult()) - self.rounding[ms[i]]
             if d < best:
-                best, near = float(d), ob.spec.name
+                best, near, at = float(d), ob.spec.name, int(ks[i])
                 if best < stop_below:
                     break
-        return best, near
+        return best, near, at
 
 
 def line_poses(T_a: np.ndarray, T_b: np.ndarray, step: float) -> np.ndarray:

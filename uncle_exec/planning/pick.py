@@ -174,7 +174,11 @@ def _world_for(scene: PlanningScene, profile: PlannerProfile, target_fruit_id: i
             target_name = f"fruit_{target_fruit_id}"
             specs.append(ObstacleSpec(target_name, "fruit", "sphere", np.array([target_radius]),
                                       make_pose(target_centre), fruit_id=target_fruit_id))
-    opening = None if target_radius is None else 2.0 * target_radius + profile.pregrasp_opening
+    opening = None
+    if target_radius is not None:
+        # rounded up to OPENING_STEP: the fingers' geometry is cached per opening, and a wider modelled
+        # opening is the one the gripper is then opened to (plan.finger_width)
+        opening = np.ceil((2.0 * target_radius + profile.pregrasp_opening) / OPENING_STEP - 1e-9) * OPENING_STEP
     world = CollisionWorld(scene.robot, specs, scene.T_world_base, profile.margin, profile.motion_resolution,
                            finger_width=opening)
     return world, target_name
@@ -275,8 +279,13 @@ def plan_pick(scene: PlanningScene, target_fruit_id: int, grasp, profile: Planne
 
 COLLISION_REASONS = ("in_collision", "goal_in_collision")
 
+OPENING_STEP = 0.0005
+"""m grid of modelled jaw openings."""
+
 SCREEN_STEP = 0.005
-"""m between the gripper poses screened along a variant's lines (the full check comes after)."""
+"""m between the gripper poses screened along a variant's approach line (twice that on the lift and retreat
+lines, where the gripper moves away from the fruit). A collision between screened poses is left to the full
+check that follows; a screened collision is a real one."""
 
 
 def _ordered_variants(T_grasp, T_bw, profile: PlannerProfile, screen, world: CollisionWorld,
@@ -296,18 +305,30 @@ def _ordered_variants(T_grasp, T_bw, profile: PlannerProfile, screen, world: Col
         return
     cap = world.eff_margin + ROOMY
     for group in ([v for v in variants if not v.tilted], [v for v in variants if v.tilted]):
-        tight: list[tuple[float, int, GraspVariant]] = []
-        for i, var in enumerate(group):
+        if not group:
+            continue
+        # every variant's poses at once: the pre-grasp pose, then its approach, lift and retreat lines
+        sweeps = []
+        for var in group:
             W = {k: T_bw @ v for k, v in grasp_poses(var.T_world, profile).items()}
-            parts = (("pregrasp", "goal_in_collision", W["pregrasp"][None]),
-                     ("approach", "in_collision", line_poses(W["pregrasp"], W["grasp"], SCREEN_STEP)),
-                     ("lift", "in_collision", line_poses(W["grasp"], W["lift"], SCREEN_STEP)),
-                     ("retreat", "in_collision", line_poses(W["lift"], W["retreat"], SCREEN_STEP)))
+            lines = [line_poses(W["pregrasp"], W["grasp"], SCREEN_STEP), line_poses(W["grasp"], W["lift"], 2 * SCREEN_STEP),
+                     line_poses(W["lift"], W["retreat"], 2 * SCREEN_STEP)]
+            sweeps.append((np.concatenate([W["pregrasp"][None]] + lines), np.cumsum([1] + [len(x) for x in lines])))
+        starts = np.concatenate([[0], np.cumsum([len(sw) for sw, _ in sweeps])])
+        lb_all = screen.bounds(np.concatenate([sw for sw, _ in sweeps]), cap)
+        tight: list[tuple[float, int, GraspVariant]] = []
+        for i, (var, (poses, ends)) in enumerate(zip(group, sweeps)):
+            lb = lb_all[starts[i]:starts[i + 1]]
+            # the pre-grasp pose alone first (its own failure reason), then the three lines
             c = cap
-            for stage, reason, poses in parts:
-                ci, near = screen.clearance(poses, cap=cap, stop_below=world.margin)
+            for sl in (slice(0, 1), slice(1, None)):
+                ci, near, at = screen.clearance(poses[sl], cap, world.margin, part_lb=lb[sl])
                 if ci < world.margin:
-                    where = "pre-grasp pose" if stage == "pregrasp" else f"{stage} line"
+                    if sl.start == 0:
+                        stage, reason, where = "pregrasp", "goal_in_collision", "pre-grasp pose"
+                    else:
+                        stage = ("approach", "lift", "retreat")[int(np.searchsorted(ends[1:] - 1, at, side="right"))]
+                        reason, where = "in_collision", f"{stage} line"
                     screened_out.append((var.label(), (stage, reason, f"gripper at the {where} hits {near}")))
                     break
                 c = min(c, ci)
