@@ -9,7 +9,7 @@ from uncle_exec.grasping.completion_eval import ALPHAS, evaluate
 
 @pytest.fixture(scope="module")
 def result():
-    return evaluate(CompletionModel.load(), n=30, k=20)
+    return evaluate(CompletionModel.load(), n=30, k=20, mc_chamfer=False)
 
 
 def test_occlusion_levels_remove_more_points(result):

@@ -14,6 +14,7 @@ from uncle_exec.world import load_scenario
 
 def small_scenario(n: int = 3):
     sc = load_scenario("greenhouse")
+    sc.fruit.clusters = min(sc.fruit.clusters, n)
     sc.fruit.count = n
     return sc
 
@@ -63,6 +64,7 @@ def test_harvest_command_writes_log_summary_and_picture(tmp_path, capsys):
 
     data = yaml.safe_load(open(load_scenario.__globals__["resolve_data_file"]("greenhouse", "scenarios")))
     data["fruit"]["count"] = 2
+    data["fruit"]["clusters"] = 2
     path.write_text(yaml.safe_dump(data))
     out = tmp_path / "run"
     assert main(["harvest", str(path), "--method", "centroid-completed", "--out", str(out), "--json"]) == 0
@@ -77,3 +79,27 @@ def test_harvest_command_writes_log_summary_and_picture(tmp_path, capsys):
 def test_harvest_command_rejects_bad_alpha(capsys):
     assert main(["harvest", "greenhouse", "--alpha", "0.9"]) == 2
     assert "alpha" in capsys.readouterr().err
+
+
+def test_planner_falls_back_to_the_next_ranked_grasp():
+    """An unreachable first grasp is skipped; the next feasible one is planned and its rank recorded."""
+    from uncle_exec.harvest import Harvester
+    from uncle_exec.planning import PlanningScene
+    from uncle_exec.planning.world_scene import centroid_grasp, fruit_centre
+    from uncle_exec.world import World
+
+    world = World.build(small_scenario(2), seed=3)
+    try:
+        world.settle(0.5)
+        h = Harvester(world, HarvestSettings(method="centroid-partial", max_grasps=3), np.random.default_rng(0))
+        good = centroid_grasp(fruit_centre(world, 0), world.T_world_base, width=0.05, pitch=0.35)
+        far = centroid_grasp(fruit_centre(world, 0) + np.array([1.5, 0, 0]), world.T_world_base, width=0.05)
+        scene = PlanningScene(world.robot, world.T_world_base, list(world.static_obstacle_specs()), world.arm.get_q())
+        plan, used, failures = h._plan_first_feasible(0, [far, good], scene)
+        assert used == 1 and len(failures) == 1
+        assert failures[0].split(":")[1] in ("unreachable", "joint_limits"), failures
+        h.settings.max_grasps = 1
+        _, used, _ = h._plan_first_feasible(0, [far, good], scene)
+        assert used == -1
+    finally:
+        world.close()

@@ -37,7 +37,8 @@ def test_shipped_profiles_validate_and_differ_only_in_fruit():
 @pytest.mark.parametrize(
     "text, needle",
     [("bogus_key: 1\n", "bogus_key"), ("time_budget: -1\n", "time_budget"), ("planner: Dijkstra\n", "planner"),
-     ("obstacles: [static, rocks]\n", "obstacles"), ("ik: {restarts: 0}\n", "ik.restarts")],
+     ("obstacles: [static, rocks]\n", "obstacles"), ("ik: {restarts: 0}\n", "ik.restarts"),
+     ("approach_tilts: [0.3, 2.0]\n", "approach_tilts")],
 )
 def test_bad_profile_is_rejected_with_its_key(tmp_path, text, needle):
     f = tmp_path / "bad.yaml"

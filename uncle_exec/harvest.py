@@ -87,6 +87,8 @@ class HarvestSettings:
         max_passes: abstained targets are revisited after the others, up to this many passes in all.
         detector: ``sim`` (simulator masks) or ``color`` (colour segmenter on RGB).
         k: MC-dropout completions per decision.
+        max_grasps: the planner tries the decision's grasp and then its ranked alternatives, up to this
+            many in all, until one can be planned (1 = the decision's grasp only).
     """
 
     method: str = "uncle-grasp"
@@ -95,6 +97,7 @@ class HarvestSettings:
     max_passes: int = 2
     detector: str = "sim"
     k: int = 20
+    max_grasps: int = 8
 
 
 def _summarise(records: list[FruitRecord], n_fruit: int, wall_s: float) -> HarvestSummary:
@@ -268,28 +271,48 @@ class Harvester:
         rec.decision["grasp_position"] = [float(v) for v in d.grasp.pose[:3, 3]]
         rec.decision["grasp_width"] = float(d.grasp.width)
 
-        self._execute_pick(fid, d.grasp, observations, rec, timings)
+        self._execute_pick(fid, [d.grasp] + list(getattr(d, "alternatives", [])), observations, rec, timings)
         rec.robot_time_s = float(world.sim_time) - t_sim0
         rec.timings = timings
         return self._record(rec)
 
-    def _execute_pick(self, fid: int, grasp, observations: dict[int, Any], rec: FruitRecord,
+    def _plan_first_feasible(self, fid: int, grasps: list, scene) -> tuple[Any, int, list[str]]:
+        """Plan the grasps in the decision's order (best score first) until one is feasible.
+
+        Returns (plan or the first grasp's PlanFailure, index of the planned grasp or −1, failure per tried grasp).
+        """
+        from .planning import PlanFailure, plan_pick
+
+        first_failure, failures = None, []
+        for i, g in enumerate(grasps[: max(1, self.settings.max_grasps)]):
+            plan = plan_pick(scene, fid, g, self.profile)
+            if not isinstance(plan, PlanFailure):
+                return plan, i, failures
+            failures.append(f"{plan.stage}:{plan.reason}")
+            first_failure = first_failure or plan
+        return first_failure, -1, failures
+
+    def _execute_pick(self, fid: int, grasps: list, observations: dict[int, Any], rec: FruitRecord,
                       timings: dict[str, float]) -> None:
-        from .planning import PlanFailure, PlanningScene, plan_pick, plan_place
+        from .planning import PlanFailure, PlanningScene, plan_place
         from .planning.trajectory import TrajectoryError, parameterize_segments
 
         world, backend, robot = self.world, self.backend, self.world.robot
         t0 = time.perf_counter()
         scene = PlanningScene(robot, world.T_world_base, self._obstacles(fid, observations), world.arm.get_q())
-        plan = plan_pick(scene, fid, grasp, self.profile)
+        plan, used, failures = self._plan_first_feasible(fid, grasps, scene)
         timings["planning"] = time.perf_counter() - t0
         if isinstance(plan, PlanFailure):
-            rec.outcome, rec.reason = "plan_failed", str(plan)
+            rec.outcome = "plan_failed"
+            rec.reason = str(plan) + (f" ({len(failures)} grasps tried)" if len(failures) > 1 else "")
             rec.plan = {"status": "failed", "stage": plan.stage, "reason": plan.reason, "detail": plan.detail,
-                        "seconds": timings["planning"], "checks": plan.checks}
+                        "seconds": timings["planning"], "checks": plan.checks, "grasps_tried": failures}
             return
+        grasp = grasps[used]
         rec.plan = {"status": "ok", "method": plan.method, "seconds": timings["planning"], "checks": plan.checks,
+                    "grasp_rank": used, "grasps_tried": failures + ["ok"],
                     "timings": {k: float(v) for k, v in plan.timings.items()}}
+        rec.decision["executed_grasp_position"] = [float(v) for v in grasp.pose[:3, 3]]
         dt = float(world.scenario.physics.timestep)
         try:
             t0 = time.perf_counter()

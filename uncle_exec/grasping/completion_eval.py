@@ -92,8 +92,12 @@ def evaluate(
     k: int = 20,
     seed: int = PAPER_SEED,
     progress=None,
+    mc_chamfer: bool = True,
 ) -> EvalResult:
-    """Evaluate ``model`` on ``n`` held-out fruit at each α (see module docstring)."""
+    """Evaluate ``model`` on ``n`` held-out fruit at each α (see module docstring).
+
+    ``mc_chamfer=False`` skips the K per-sample Chamfer distances (``cd_mc`` is then NaN), the slow part.
+    """
     levels = []
     for alpha in alphas:
         data = make_split("test", n, seed, ViewConfig(), alpha=alpha)
@@ -110,7 +114,7 @@ def evaluate(
             sph = fit_spheroid(p, v)
             mir = mirror_partial(p, v)
             acc["cd_c"].append(chamfer_mm(det, g))
-            acc["cd_mc"].append(float(np.mean([chamfer_mm(s, g) for s in mc.samples])))
+            acc["cd_mc"].append(float(np.mean([chamfer_mm(s, g) for s in mc.samples])) if mc_chamfer else np.nan)
             acc["cd_p"].append(chamfer_mm(p, g))
             acc["cd_s"].append(chamfer_mm(sph, g))
             acc["cd_m"].append(chamfer_mm(mir, g))

@@ -106,6 +106,16 @@ def _best(grasps: GraspSet) -> Grasp | None:
     return grasps.grasp(int(np.argmax(grasps.scores)))
 
 
+MAX_ALTERNATIVES = 12
+"""Ranked fallback grasps a decision carries for the executor."""
+
+
+def _ranked(grasps: GraspSet, n: int = MAX_ALTERNATIVES) -> list[Grasp]:
+    """Retained grasps after the best one, by descending score (stable for ties), at most ``n``."""
+    order = np.argsort(-np.asarray(grasps.scores), kind="stable")
+    return [grasps.grasp(int(i)) for i in order[1:n + 1]]
+
+
 def decide(
     observation: Any,
     method: str,
@@ -230,10 +240,12 @@ def decide(
     lcb = mean - za * std
     attempt = bool(lcb > 0)
     grasp = None
+    alternatives: list[Grasp] = []
     t_sel = time.perf_counter()
     if attempt:
         sel = evaluate_cloud(mean_cloud, frontal, gen, params, rng, True, u=u, quality=False, normals=normals_all[-1])
         grasp = _best(sel.retained) or best_any
+        alternatives = _ranked(sel.retained) if len(sel.retained) else []
         if grasp is None:
             attempt = False
     timings["selection"] = time.perf_counter() - t_sel
@@ -249,7 +261,7 @@ def decide(
         fruit_id=fid, method=name, attempt=attempt, reason=reason, grasp=grasp, U_global=u_global, eps_k=eps_k,
         eps_mean=mean, eps_std=std, z_alpha=za, lcb=lcb, n_candidates=n_cand, n_retained=int(sum(n_ret)),
         timings=timings, alpha=float(alpha), eps_upper=np.array(eps_hi), eps_reasons=reasons,
-        n_retained_k=np.array(n_ret, dtype=int), rejections=rejections, artifacts=arts,
+        n_retained_k=np.array(n_ret, dtype=int), rejections=rejections, artifacts=arts, alternatives=alternatives,
     )
 
 
@@ -284,4 +296,5 @@ def _single_cloud_decision(fid: int, name: str, res: CloudResult, u_global: floa
     if grasp is None:
         why = "no grasp candidate generated" if len(res.candidates) == 0 else "no grasp survived the filters"
         return Decision(fid, name, False, why, None, timings=timings, **common)
-    return Decision(fid, name, True, f"top-score grasp (score {grasp.score:.3f})", grasp, timings=timings, **common)
+    return Decision(fid, name, True, f"top-score grasp (score {grasp.score:.3f})", grasp, timings=timings,
+                    alternatives=_ranked(retained), **common)

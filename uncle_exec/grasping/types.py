@@ -239,6 +239,9 @@ class Decision:
     n_retained_k: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
     rejections: dict[str, int] = field(default_factory=dict)
     artifacts: DecisionArtifacts | None = field(default=None, repr=False)
+    alternatives: list[Grasp] = field(default_factory=list, repr=False)
+    """Further retained grasps of the selection cloud, best score first (``grasp`` excluded): the
+    executor may fall back to them, in order, when ``grasp`` cannot be planned."""
 
     def summary(self) -> dict[str, Any]:
         """JSON-able summary (no clouds)."""

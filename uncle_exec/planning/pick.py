@@ -11,6 +11,10 @@ A pick is four segments:
   ``cartesian_step``); the fingers may touch the target fruit, every other link may not;
 * ``lift``     grasp → grasp − lift_back·approach + lift_up·z (detach pull), fruit held at the TCP;
 * ``retreat``  further back along −approach, fruit held.
+
+When the grasp as given is blocked (a neighbour where a finger must go), variants of it with the same
+grasp centre are tried: rolled about the approach axis, then with the approach tilted (see
+:mod:`.grasp_screen`). A gripper-only sweep with exact distances screens each variant before any IK.
 """
 
 from __future__ import annotations
@@ -89,8 +93,10 @@ class PickPlan:
         profile: profile name.
         finger_width: jaw opening [m] the plan assumes up to the grasp (open the gripper to it before
             the transit; the planner modelled the fingers at this opening).
-        T_world_grasp: (4, 4) the grasp pose planned: the given one, or it rolled about its approach axis
-            (profile ``approach_rolls``) when the given one was blocked.
+        T_world_grasp: (4, 4) the grasp pose planned: the given one, or, when that was blocked, a variant
+            with the same centre rolled about its approach axis (π and profile ``approach_rolls``) and/or
+            its approach tilted (profile ``approach_tilts``, within ``min_approach_dot`` of the given
+            approach, jaw within ``max_jaw_vertical``). Execute this pose, not the given one.
     """
 
     segments: list[PathSegment]

@@ -6,7 +6,7 @@ Distances in m, angles in rad, times in s.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Literal
+from typing import Annotated, Literal
 
 from pydantic import Field
 
@@ -84,7 +84,7 @@ class PlannerProfile(StrictModel):
     pregrasp_opening: float = Field(0.010, ge=0.0, le=0.1)
     approach_rolls: list[float] = Field(default_factory=list)
     max_jaw_vertical: float = Field(0.5, ge=0.0, le=1.0)
-    approach_tilts: list[float] = Field(default_factory=list)
+    approach_tilts: list[Annotated[float, Field(ge=0.0, le=1.5708)]] = Field(default_factory=list)
     min_approach_dot: float = Field(0.7, ge=0.0, le=1.0)
     seed: int = 0
     ik: IKSettings = Field(default_factory=IKSettings)
