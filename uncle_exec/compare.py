@@ -73,6 +73,30 @@ def run_trial(scenario: str, seed: int, source: str, profile: str) -> dict:
             "robot_time_s": s.robot_time_s, "wall_time_s": s.wall_time_s}
 
 
+def _safe_trial(job: tuple[str, int, str, str]) -> dict:
+    """``run_trial`` that turns an exception into a recorded error (one broken trial must not lose the others)."""
+    sc, seed, src, prof = job
+    try:
+        return run_trial(sc, seed, src, prof)
+    except Exception as exc:  # noqa: BLE001
+        return {"scenario": sc, "seed": seed, "clouds": src, "profile": prof, "error": f"{type(exc).__name__}: {exc}"}
+
+
+def _run_all(jobs: list[tuple[str, int, str, str]], workers: int):
+    """Yield trial records as they finish: in this process (workers = 1) or in spawned worker processes."""
+    if workers <= 1:
+        for job in jobs:
+            yield _safe_trial(job)
+        return
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
+        futures = [pool.submit(_safe_trial, job) for job in jobs]
+        for fut in as_completed(futures):
+            yield fut.result()
+
+
 def aggregate(records: list[dict]) -> list[dict]:
     totals = {(src, prof): ArmTotals(src, prof) for src, prof in ARMS}
     for r in records:
@@ -94,6 +118,7 @@ def register_compare(sub) -> None:
     p.add_argument("--seed", type=int, default=1000, help="first scene seed")
     p.add_argument("--out", type=Path, default=Path("results/compare-fruit-aware"))
     p.add_argument("--resume", action="store_true", help="keep finished trials of --out and run the rest")
+    p.add_argument("--workers", type=int, default=1, help="worker processes")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_compare)
 
@@ -110,11 +135,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     have = {(r["scenario"], r["seed"], r["clouds"], r["profile"]) for r in done}
     jobs = [(sc, args.seed + i, src, prof) for sc in args.scenarios for i in range(args.trials) for src, prof in ARMS]
     todo = [j for j in jobs if j not in have]
-    for sc, seed, src, prof in progress(todo, "compare fruit-aware", enabled=not args.json):
-        try:
-            rec = run_trial(sc, seed, src, prof)
-        except Exception as exc:  # one broken trial must not lose the others
-            rec = {"scenario": sc, "seed": seed, "clouds": src, "profile": prof, "error": f"{type(exc).__name__}: {exc}"}
+    for rec in progress(_run_all(todo, args.workers), "compare fruit-aware", total=len(todo), enabled=not args.json):
         done.append(rec)
         write_jsonl(log_path, done)
     rows = aggregate(done)

@@ -1,0 +1,43 @@
+"""The fruit-aware comparison: Wilson intervals, aggregation, and a small real run that resumes."""
+
+import json
+
+import pytest
+
+from uncle_exec.cli import main
+from uncle_exec.compare import ARMS, aggregate, wilson
+
+
+def test_wilson_interval_matches_hand_computation():
+    lo, hi = wilson(8, 10)
+    # p = 0.8, z = 1.96: centre (0.8 + 0.19208) / 1.38416, half 1.96·sqrt(0.016 + 0.0009604) / 1.38416
+    assert lo == pytest.approx(0.49016, abs=1e-4) and hi == pytest.approx(0.94332, abs=1e-4)
+    assert wilson(0, 0) != wilson(0, 0)  # NaN for no trials
+
+
+def test_aggregate_pools_attempts_per_arm_and_skips_errors():
+    recs = [
+        {"clouds": "partial", "profile": "naive", "n_fruit": 5, "n_attempted": 5, "n_success": 3, "n_hit_attempts": 2},
+        {"clouds": "partial", "profile": "naive", "n_fruit": 5, "n_attempted": 4, "n_success": 4, "n_hit_attempts": 1},
+        {"clouds": "completed", "profile": "fruit_aware", "error": "boom"},
+    ]
+    rows = {(r["clouds"], r["profile"]): r for r in aggregate(recs)}
+    naive = rows[("partial", "naive")]
+    assert (naive["attempts"], naive["success"], naive["hit_rate"]) == (9, 7 / 9, 3 / 9)
+    assert rows[("completed", "fruit_aware")]["attempts"] == 0
+    assert set(rows) == set(ARMS)
+
+
+@pytest.mark.slow
+def test_small_compare_runs_every_arm_and_resumes(tmp_path, capsys):
+    out = tmp_path / "cmp"
+    args = ["compare", "fruit-aware", "--trials", "1", "--out", str(out), "--json"]
+    assert main(args) == 0
+    first = json.loads(capsys.readouterr().out)
+    lines = (out / "compare.jsonl").read_text().splitlines()
+    assert len(lines) == len(ARMS) and not first["errors"]
+    assert all(r["attempts"] >= 1 for r in first["arms"])
+    assert main(args + ["--resume"]) == 0  # nothing left to run: same table
+    again = json.loads(capsys.readouterr().out)
+    assert again["arms"] == first["arms"]
+    assert len((out / "compare.jsonl").read_text().splitlines()) == len(ARMS)
