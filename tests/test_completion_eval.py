@@ -6,6 +6,8 @@ import pytest
 from uncle_exec.grasping.completion import CompletionModel
 from uncle_exec.grasping.completion_eval import ALPHAS, evaluate
 
+pytestmark = pytest.mark.slow  # 150 held-out completions: ~45 s of CPU
+
 
 @pytest.fixture(scope="module")
 def result():
