@@ -44,7 +44,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     except ImportError:  # completion commands not available
         log.debug("completion commands not available")
     else:
-        register_completion(sub)
+        register_completion(subparsers)  # top level: `uncle-exec completion train|eval`
 
 
 def _cmd_strategies(args: argparse.Namespace) -> int:
