@@ -55,7 +55,7 @@ class ObstacleSpec:
         shape: primitive type.
         size: shape parameters [m]: box -> half extents (3,); sphere -> (radius,);
             cylinder/capsule -> (radius, length) along the local z axis; ellipsoid -> semi-axes (3,);
-            hull -> unused (see ``vertices``).
+            hull -> (rounding radius,) optional: the hull grown by this offset (0 / empty = sharp; see ``vertices``).
         pose: (4,4) world pose of the shape's centre / local frame.
         vertices: (V,3) hull vertices in the local frame (``shape == "hull"`` only).
         fruit_id: the fruit this obstacle stands for (``kind == "fruit"``), else None.

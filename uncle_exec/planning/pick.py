@@ -332,8 +332,15 @@ def _ordered_variants(T_grasp, T_bw, profile: PlannerProfile, screen, world: Col
                 if ci < world.margin:
                     if sl.start == 0:
                         stage, reason, where = "pregrasp", "goal_in_collision", "pre-grasp pose"
-                    else:
-                        stage = ("approach", "lift", "retreat")[int(np.searchsorted(ends[1:] - 1, at, side="right"))]
+                    else:  # the earliest blocked line names the failure
+                        k = int(np.searchsorted(ends[1:] - 1, at, side="right"))
+                        for j in range(k):
+                            sj = slice(int(ends[j]), int(ends[j + 1]))
+                            cj, nj, _ = screen.clearance(poses[sj], cap, world.margin, part_lb=lb[sj])
+                            if cj < world.margin:
+                                k, near = j, nj
+                                break
+                        stage = ("approach", "lift", "retreat")[k]
                         reason, where = "in_collision", f"{stage} line"
                     screened_out.append((var.label(), (stage, reason, f"gripper at the {where} hits {near}")))
                     break
