@@ -258,12 +258,7 @@ class Harvester:
         timings["decision"] = time.perf_counter() - t0
         for stage, sec in d.timings.items():
             timings[f"decision.{stage}"] = float(sec)
-        rec.decision = {
-            "attempt": bool(d.attempt), "reason": d.reason, "U_global": _f(d.U_global), "eps_k": [float(e) for e in d.eps_k],
-            "eps_mean": _f(d.eps_mean), "eps_std": _f(d.eps_std), "z_alpha": _f(d.z_alpha), "lcb": _f(d.lcb),
-            "n_candidates": int(d.n_candidates), "n_retained": int(d.n_retained),
-            "visible_fraction": _f(obs.visible_fraction), "n_points": int(len(obs.points_world)),
-        }
+        rec.decision = decision_record(d, obs)
         if not d.attempt or d.grasp is None:
             rec.outcome, rec.reason, rec.timings = "abstain", d.reason, timings
             return self._record(rec)
@@ -277,20 +272,7 @@ class Harvester:
         return self._record(rec)
 
     def _plan_first_feasible(self, fid: int, grasps: list, scene) -> tuple[Any, int, list[str]]:
-        """Plan the grasps in the decision's order (best score first) until one is feasible.
-
-        Returns (plan or the first grasp's PlanFailure, index of the planned grasp or −1, failure per tried grasp).
-        """
-        from .planning import PlanFailure, plan_pick
-
-        first_failure, failures = None, []
-        for i, g in enumerate(grasps[: max(1, self.settings.max_grasps)]):
-            plan = plan_pick(scene, fid, g, self.profile)
-            if not isinstance(plan, PlanFailure):
-                return plan, i, failures
-            failures.append(f"{plan.stage}:{plan.reason}")
-            first_failure = first_failure or plan
-        return first_failure, -1, failures
+        return plan_first_feasible(scene, fid, grasps, self.profile, self.settings.max_grasps)
 
     def _execute_pick(self, fid: int, grasps: list, observations: dict[int, Any], rec: FruitRecord,
                       timings: dict[str, float]) -> None:
@@ -399,6 +381,34 @@ class Harvester:
             "alpha": self.settings.alpha, "neighbour_clouds": self.neighbour_clouds,
             "max_passes": self.settings.max_passes, "detector": self.settings.detector,
         })
+
+
+def plan_first_feasible(scene, fid: int, grasps: list, profile, max_grasps: int = 8) -> tuple[Any, int, list[str]]:
+    """Plan the grasps in the decision's order (best score first, at most ``max_grasps``) until one is feasible.
+
+    Returns (plan, or the first grasp's PlanFailure; index of the planned grasp or −1; ``stage:reason`` of each
+    failed grasp).
+    """
+    from .planning import PlanFailure, plan_pick
+
+    first_failure, failures = None, []
+    for i, g in enumerate(grasps[: max(1, int(max_grasps))]):
+        plan = plan_pick(scene, fid, g, profile)
+        if not isinstance(plan, PlanFailure):
+            return plan, i, failures
+        failures.append(f"{plan.stage}:{plan.reason}")
+        first_failure = first_failure or plan
+    return first_failure, -1, failures
+
+
+def decision_record(d, obs) -> dict[str, Any]:
+    """The logged numbers of one decision (``Decision`` ``d`` on ``FruitObservation`` ``obs``): JSON-able."""
+    return {
+        "attempt": bool(d.attempt), "reason": d.reason, "U_global": _f(d.U_global), "eps_k": [float(e) for e in d.eps_k],
+        "eps_mean": _f(d.eps_mean), "eps_std": _f(d.eps_std), "z_alpha": _f(d.z_alpha), "lcb": _f(d.lcb),
+        "n_candidates": int(d.n_candidates), "n_retained": int(d.n_retained),
+        "visible_fraction": _f(obs.visible_fraction), "n_points": int(len(obs.points_world)),
+    }
 
 
 class _LazyModel:

@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 
 from .errors import UserError
-from .harvest import FruitRecord, HarvestResult, _f, _summarise, order_nearest_first
+from .harvest import FruitRecord, HarvestResult, _summarise, decision_record, order_nearest_first, plan_first_feasible
 from .real_perception import FrameFeed, PerceivedFrame, observe_frame, track
 from .real_scene import basket_drop_pose, robot_base_pose, static_scene_specs
 
@@ -69,6 +69,7 @@ class RealHarvestSettings:
         dry_run: plan and check only (see the module docstring).
         plants: also model the scenario's procedural plants as obstacles (simulated recordings only).
         seed: the run's seed (default the scenario's).
+        max_grasps: the decision's grasp and then its ranked alternatives are planned in order, up to this many.
     """
 
     method: str = "uncle-grasp"
@@ -78,6 +79,7 @@ class RealHarvestSettings:
     detector: str = "color"
     neighbour_clouds: str = "completed"
     dry_run: bool = True
+    max_grasps: int = 8
     plants: bool = False
     seed: int | None = None
 
@@ -228,20 +230,15 @@ class RealHarvester:
         timings["decision"] = time.perf_counter() - t0
         for stage, sec in d.timings.items():
             timings[f"decision.{stage}"] = float(sec)
-        rec.decision = {
-            "attempt": bool(d.attempt), "reason": d.reason, "U_global": _f(d.U_global), "eps_k": [float(e) for e in d.eps_k],
-            "eps_mean": _f(d.eps_mean), "eps_std": _f(d.eps_std), "z_alpha": _f(d.z_alpha), "lcb": _f(d.lcb),
-            "n_candidates": int(d.n_candidates), "n_retained": int(d.n_retained),
-            "visible_fraction": _f(obs.visible_fraction), "n_points": int(len(obs.points_world)),
-            "frame": int(pf.frame_index), "detector": pf.detector, "instance_id": int(obs.instance_id),
-        }
+        rec.decision = {**decision_record(d, obs), "frame": int(pf.frame_index), "detector": pf.detector,
+                        "instance_id": int(obs.instance_id)}
         if not d.attempt or d.grasp is None:
             rec.outcome, rec.reason, rec.timings = "abstain", d.reason, timings
             return self._record(rec)
         rec.attempted = True
         rec.decision["grasp_position"] = [float(v) for v in d.grasp.pose[:3, 3]]
         rec.decision["grasp_width"] = float(d.grasp.width)
-        trajs = self._plan(fid, obs.instance_id, d.grasp, pf, rec, timings, pf.extras)
+        trajs = self._plan(fid, obs.instance_id, [d.grasp] + list(d.alternatives), pf, rec, timings, pf.extras)
         if trajs is not None:
             if self.settings.dry_run:
                 self._check(trajs, rec)
@@ -250,28 +247,31 @@ class RealHarvester:
         rec.timings = timings
         return self._record(rec)
 
-    def _plan(self, fid: int, instance: int, grasp, pf: PerceivedFrame, rec: FruitRecord, timings: dict[str, float],
+    def _plan(self, fid: int, instance: int, grasp: list, pf: PerceivedFrame, rec: FruitRecord, timings: dict[str, float],
               extras: dict[str, np.ndarray]) -> dict[str, Any] | None:
         """Pick and place paths → trajectories (``None`` and a ``plan_failed`` record on failure)."""
-        from .planning import PlanFailure, PlanningScene, plan_pick, plan_place
+        from .planning import PlanFailure, PlanningScene, plan_place
         from .planning.trajectory import TrajectoryError, parameterize_segments
 
         t0 = time.perf_counter()
         q0 = self.arm_q(extras)
         obstacles = self._obstacles(instance, pf.observations)
-        plan = plan_pick(PlanningScene(self.robot, self.T_world_base, obstacles, q0), fid, grasp, self.profile)
+        grasps = grasp if isinstance(grasp, list) else [grasp]
+        plan, used, failures = plan_first_feasible(PlanningScene(self.robot, self.T_world_base, obstacles, q0), fid,
+                                                   grasps, self.profile, self.settings.max_grasps)
         if isinstance(plan, PlanFailure):
             timings["planning"] = time.perf_counter() - t0
             rec.outcome, rec.reason = "plan_failed", str(plan)
             rec.plan = {"status": "failed", "stage": plan.stage, "reason": plan.reason, "detail": plan.detail,
-                        "seconds": timings["planning"], "checks": plan.checks}
+                        "seconds": timings["planning"], "checks": plan.checks, "grasps_tried": failures}
             return None
         place = plan_place(PlanningScene(self.robot, self.T_world_base, list(self.static_specs), plan.q_retreat),
                            plan.q_retreat, self.drop_pose, self.profile, attached_radius=plan.attached_radius)
         timings["planning"] = time.perf_counter() - t0
         rec.plan = {"status": "ok", "method": plan.method, "seconds": timings["planning"], "checks": plan.checks,
                     "timings": {k: float(v) for k, v in plan.timings.items()}, "q_start": q0.tolist(),
-                    "finger_width": float(plan.finger_width), "attached_radius": float(plan.attached_radius)}
+                    "finger_width": float(plan.finger_width), "attached_radius": float(plan.attached_radius),
+                    "grasp_rank": used, "grasps_tried": failures + ["ok"]}
         if isinstance(place, PlanFailure):
             rec.outcome, rec.reason = "plan_failed", f"place: {place}"
             rec.plan.update({"status": "failed", "stage": "place", "reason": place.reason, "detail": place.detail})
