@@ -15,6 +15,8 @@ from typing import Protocol
 import cv2
 import numpy as np
 
+from ..world.camera import CameraSpec
+
 log = logging.getLogger(__name__)
 
 _GL_FROM_CV = np.diag([1.0, -1.0, -1.0, 1.0])
@@ -32,17 +34,8 @@ class CameraSpecLike(Protocol):
     noise: bool
 
 
-@dataclass
-class SimpleCameraSpec:
-    """A stand-alone camera spec with the fields of the world's ``CameraSpec`` (same units)."""
-
-    width: int
-    height: int
-    K: np.ndarray
-    T_world_cam: np.ndarray
-    near: float = 0.1
-    far: float = 3.0
-    noise: bool = False
+SimpleCameraSpec = CameraSpec
+"""A stand-alone camera spec: the world's :class:`~uncle_exec.world.camera.CameraSpec` (same fields and units)."""
 
 
 @dataclass

@@ -32,8 +32,8 @@ class CameraSpec:
     height: int
     K: np.ndarray
     T_world_cam: np.ndarray
-    near: float
-    far: float
+    near: float = 0.1
+    far: float = 3.0
     noise: bool = False
 
     def view_matrix(self) -> list[float]:
