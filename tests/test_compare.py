@@ -18,12 +18,14 @@ def test_wilson_interval_matches_hand_computation():
 def test_aggregate_pools_attempts_per_arm_and_skips_errors():
     recs = [
         {"clouds": "partial", "profile": "naive", "n_fruit": 5, "n_attempted": 5, "n_success": 3, "n_hit_attempts": 2},
-        {"clouds": "partial", "profile": "naive", "n_fruit": 5, "n_attempted": 4, "n_success": 4, "n_hit_attempts": 1},
+        {"clouds": "partial", "profile": "naive", "n_fruit": 5, "n_attempted": 4, "n_success": 4, "n_hit_attempts": 1,
+         "outcomes": [[0, "success", [], ""], [1, "success", [2], ""], [2, "failed", [], ""], [3, "success", [], ""]]},
         {"clouds": "completed", "profile": "fruit_aware", "error": "boom"},
     ]
     rows = {(r["clouds"], r["profile"]): r for r in aggregate(recs)}
     naive = rows[("partial", "naive")]
     assert (naive["attempts"], naive["success"], naive["hit_rate"]) == (9, 7 / 9, 3 / 9)
+    assert naive["clean_success"] == 2 / 9  # successes without a hit, from the per-fruit outcomes
     assert rows[("completed", "fruit_aware")]["attempts"] == 0
     assert set(rows) == set(ARMS)
 

@@ -8,7 +8,9 @@ direction with the jaws horizontal. Arms = cloud source × planner profile:
 - ``completed + fruit_aware`` the paper's fruit-aware setting: completed clouds, neighbours as obstacles;
 - ``partial + fruit_aware`` and ``completed + naive`` separate the two factors the paper could not.
 
-Rates: success over attempts and obstacle-hit rate over attempts, with Wilson 95 % intervals.
+Rates over attempts, with Wilson 95 % intervals: success (the fruit in the basket, undamaged), obstacle
+hits (any robot contact with a non-target fruit), and success without a hit — the paper's own success
+criterion ("securely lifts the strawberry without slippage or collision").
 Trials are written one line each to ``compare.jsonl`` (atomic rewrite), and ``--resume`` skips done ones.
 """
 
@@ -38,7 +40,7 @@ def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
     den = 1 + z * z / n
     centre = (p + z * z / (2 * n)) / den
     half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
-    return centre - half, centre + half
+    return max(0.0, centre - half), min(1.0, centre + half)
 
 
 @dataclass
@@ -49,15 +51,19 @@ class ArmTotals:
     attempts: int = 0
     successes: int = 0
     hit_attempts: int = 0
+    clean_successes: int = 0
 
     def row(self) -> dict:
         s_lo, s_hi = wilson(self.successes, self.attempts)
         h_lo, h_hi = wilson(self.hit_attempts, self.attempts)
+        c_lo, c_hi = wilson(self.clean_successes, self.attempts)
         return {"clouds": self.source, "profile": self.profile, "fruit": self.fruit, "attempts": self.attempts,
                 "success": self.successes / self.attempts if self.attempts else float("nan"),
                 "success_ci95": [s_lo, s_hi],
                 "hit_rate": self.hit_attempts / self.attempts if self.attempts else float("nan"),
-                "hit_ci95": [h_lo, h_hi]}
+                "hit_ci95": [h_lo, h_hi],
+                "clean_success": self.clean_successes / self.attempts if self.attempts else float("nan"),
+                "clean_success_ci95": [c_lo, c_hi]}
 
 
 def run_trial(scenario: str, seed: int, source: str, profile: str) -> dict:
@@ -107,6 +113,7 @@ def aggregate(records: list[dict]) -> list[dict]:
         t.attempts += r["n_attempted"]
         t.successes += r["n_success"]
         t.hit_attempts += r["n_hit_attempts"]
+        t.clean_successes += sum(1 for _fid, outcome, hits, _why in r.get("outcomes", ()) if outcome == "success" and not hits)
     return [t.row() for t in totals.values()]
 
 
@@ -148,7 +155,9 @@ def cmd_compare(args: argparse.Namespace) -> int:
         table.append([f'{r["clouds"]} + {r["profile"]}', r["attempts"],
                       f'{r["success"]:.3f} [{r["success_ci95"][0]:.3f}, {r["success_ci95"][1]:.3f}]',
                       f'{r["hit_rate"]:.3f} [{r["hit_ci95"][0]:.3f}, {r["hit_ci95"][1]:.3f}]',
+                      f'{r["clean_success"]:.3f} [{r["clean_success_ci95"][0]:.3f}, {r["clean_success_ci95"][1]:.3f}]',
                       f'{paper["success"]:.3f} / {paper["hit"]:.3f}' if paper else "-"])
     emit(result, args.json, "Effect of fruit-aware planning (centroid grasping, 0 % occlusion; 95 % Wilson intervals)",
-         ["arm", "attempts", "success over attempts", "obstacle-hit rate", "paper success / hit"], table)
+         ["arm", "attempts", "success over attempts", "obstacle-hit rate", "success without a hit",
+          "paper success / hit"], table)
     return 0
