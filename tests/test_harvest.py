@@ -103,3 +103,22 @@ def test_planner_falls_back_to_the_next_ranked_grasp():
         assert used == -1
     finally:
         world.close()
+
+
+def test_a_fault_in_one_fruit_is_recorded_and_the_harvest_goes_on(monkeypatch):
+    from uncle_exec.harvest import Harvester
+
+    real_attempt = Harvester.attempt
+
+    def faulty(self, fid, pass_index, order):
+        if fid == 1:
+            raise RuntimeError("simulated physics fault")
+        return real_attempt(self, fid, pass_index, order)
+
+    monkeypatch.setattr(Harvester, "attempt", faulty)
+    res = run_harvest(small_scenario(2), HarvestSettings(method="centroid-partial", max_passes=1), seed=5,
+                      neighbour_clouds="partial")
+    by_id = {r.fruit_id: r for r in res.records}
+    assert set(by_id) == {0, 1}
+    assert by_id[1].outcome == "failed" and "simulated physics fault" in by_id[1].reason
+    assert by_id[0].outcome in ("success", "failed", "plan_failed")

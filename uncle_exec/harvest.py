@@ -209,8 +209,10 @@ class Harvester:
         specs = list(self.world.static_obstacle_specs())
         for f in self.world.fruits:
             fid = f.fruit_id
-            if fid == target or not self.world.fruit_attached(fid):
+            if fid == target:
                 continue
+            if self.neighbour_clouds == "truth" and not self.world.fruit_attached(fid):
+                continue  # ground truth: a fruit no longer hanging is no obstacle there (perceived modes see for themselves)
             cloud = self._neighbour_cloud(fid, observations.get(fid))
             if cloud is not None:
                 specs.append(fruit_obstacles_from_cloud(cloud, fid, self.profile.obstacle_representation,
@@ -369,7 +371,11 @@ class Harvester:
         for pass_index in range(max(1, self.settings.max_passes)):
             deferred = []
             for k, fid in enumerate(pending):
-                rec = self.attempt(fid, pass_index, k)
+                try:
+                    rec = self.attempt(fid, pass_index, k)
+                except Exception as exc:  # a bug or a physics fault in one fruit must not end the harvest
+                    log.exception("fruit %d: attempt raised", fid)
+                    rec = self._record(FruitRecord(fid, pass_index, k, "failed", f"error: {type(exc).__name__}: {exc}"))
                 if rec.outcome in ("abstain", "not_observed"):
                     deferred.append(fid)
             pending = deferred
