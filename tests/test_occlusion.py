@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from uncle_exec.perception.calibration import fit_leaf_model, measure_occlusion, sample_partial_views
+from uncle_exec.perception.calibration import fit_leaf_model, measure_occlusion, scene_partial_views
 from uncle_exec.perception.occlusion import (
     PAPER_ALPHAS,
     PAPER_REMOVED,
@@ -99,8 +99,8 @@ def test_bad_and_degenerate_inputs():
 
 
 def test_calibrated_defaults_reproduce_paper_levels():
-    """Held-out views (not the calibration seed): means within ±8 pp on 60 views."""
-    views = sample_partial_views(60, np.random.default_rng(12345))
+    """Held-out fruit perceived in built worlds (not the calibration seeds): means within ±8 pp on 60 views."""
+    views = scene_partial_views("greenhouse", 60, seed=500)
     stats = measure_occlusion(views, LeafModel(), np.random.default_rng(1))
     for i, (alpha, (mean, _)) in enumerate(zip(PAPER_ALPHAS, PAPER_REMOVED)):
         assert abs(stats.removed[i].mean() - mean) < 0.08, (alpha, stats.removed[i].mean(), mean)
@@ -110,9 +110,21 @@ def test_calibrated_defaults_reproduce_paper_levels():
 
 
 def test_fit_recovers_defaults_region():
-    views = sample_partial_views(40, np.random.default_rng(99))
+    views = scene_partial_views("greenhouse", 40, seed=900)
     leaf, loss = fit_leaf_model(
         views, np.random.default_rng(0), d_grid=np.linspace(0.03, 0.09, 13), t_grid=np.linspace(0.01, 0.05, 9)
     )
     assert loss < 0.01
     assert abs(leaf.d - LeafModel().d) < 0.015
+
+
+def test_isolated_views_lie_on_the_scenario_camera_geometry():
+    from uncle_exec.perception.calibration import sample_partial_views
+
+    views = sample_partial_views(5, np.random.default_rng(7))
+    for v in views:
+        assert len(v.points_world) > 100 and abs(np.linalg.norm(v.view_dir) - 1) < 1e-9
+        eye = v.T_world_cam[:3, 3]
+        d = np.linalg.norm(v.T_world_fruit[:3, 3] - eye)
+        assert 0.3 < d < 0.7  # the default range of the shipped mast camera (0.39-0.61 m to the aim point)
+        assert eye[2] > v.T_world_fruit[2, 3]  # looking down at the fruit

@@ -251,3 +251,28 @@ def fit_leaf_model(
     d, t = best[1]
     log.info("leaf calibration: d=%.4f m, t_leaf=%.4f m, loss=%.5f", d, t, best[0])
     return LeafModel(d=float(d), t_leaf=float(t), alpha_max=alpha_max), best[0]
+
+
+def scene_partial_views(scenario, n: int, seed: int) -> list[PartialView]:
+    """``n`` partial views of fruit as the harvest perceives them: built worlds of ``scenario`` (seeds
+    ``seed``, ``seed + 1``, …), settled, perceived without occlusion (simulator masks, the full
+    preprocessing chain: median filter, voxel grid, eroded masks, outlier removal)."""
+    from ..world import World
+    from .pipeline import perceive
+
+    views: list[PartialView] = []
+    s = seed
+    while len(views) < n:
+        world = World.build(scenario, seed=s)
+        try:
+            world.settle(0.5)
+            T_cam = world.camera_spec().T_world_cam
+            for obs in perceive(world, np.random.default_rng(s), alpha=0.0):
+                if obs.observed and obs.instance_id < len(world.fruits) and len(views) < n:
+                    fruit = world.fruits[obs.instance_id]
+                    views.append(PartialView(obs.points_world, obs.frontal, fruit.shape.max_radius,
+                                             world.fruit_pose(obs.instance_id), T_cam))
+        finally:
+            world.close()
+        s += 1
+    return views

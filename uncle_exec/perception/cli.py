@@ -27,6 +27,9 @@ def register(sub) -> None:
     cal.add_argument("--views", type=int, default=200, help="number of fruit views (>= 100 recommended)")
     cal.add_argument("--seed", type=int, default=None, help="default: the scenario's seed")
     cal.add_argument("--fit", action="store_true", help="also grid-search d and t_leaf on these views")
+    cal.add_argument("--source", choices=("scene", "isolated"), default="scene",
+                     help="scene: fruit perceived in built worlds of the scenario, as the harvest sees them (default); "
+                          "isolated: single fruit rendered alone at the scenario camera's distance and angle")
     cal.add_argument("--figure", type=Path, default=Path("occlusion_examples.png"), help="PNG of example clouds")
     cal.add_argument("--json", action="store_true", help="print JSON on stdout")
     cal.set_defaults(func=_calibrate)
@@ -48,7 +51,7 @@ def _camera_geometry(scenario) -> tuple[np.ndarray, tuple[float, float], tuple[f
 
 def _calibrate(args) -> int:
     from ..world.scenario import load_scenario
-    from .calibration import fit_leaf_model, measure_occlusion, sample_partial_views
+    from .calibration import fit_leaf_model, measure_occlusion, sample_partial_views, scene_partial_views
     from .figures import plot_occlusion_examples
     from .occlusion import LeafModel
 
@@ -58,8 +61,12 @@ def _calibrate(args) -> int:
     seed = scenario.seed if args.seed is None else args.seed
     K, dist, elev, size = _camera_geometry(scenario)
     rng = np.random.default_rng(seed)
-    err.print(f"rendering {args.views} views ({dist[0]:.2f}-{dist[1]:.2f} m, elevation {elev[0]:.0f}..{elev[1]:.0f} deg)")
-    views = sample_partial_views(args.views, rng, K=K, image_size=size, distance=dist, elevation_deg=elev)
+    if args.source == "scene":
+        err.print(f"perceiving {args.views} fruit views in {scenario.name} worlds (seeds from {seed})")
+        views = scene_partial_views(scenario, args.views, seed)
+    else:
+        err.print(f"rendering {args.views} views ({dist[0]:.2f}-{dist[1]:.2f} m, elevation {elev[0]:.0f}..{elev[1]:.0f} deg)")
+        views = sample_partial_views(args.views, rng, K=K, image_size=size, distance=dist, elevation_deg=elev)
     leaf = LeafModel()
     fitted = None
     if args.fit:
@@ -71,6 +78,7 @@ def _calibrate(args) -> int:
     result = {
         "scenario": scenario.name,
         "views": len(views),
+        "source": args.source,
         "mean_points_per_view": float(np.mean([len(v.points_world) for v in views])),
         "leaf": {"d": leaf.d, "t_leaf": leaf.t_leaf, "alpha_max": leaf.alpha_max},
         "fitted": None if fitted is None else {"d": fitted.d, "t_leaf": fitted.t_leaf},

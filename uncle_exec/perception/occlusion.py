@@ -17,8 +17,10 @@ The paper leaves ``d`` and ``t_leaf`` open. The defaults of :class:`LeafModel` w
 (``uncle-exec perception calibrate-occlusion``) so that the removed fractions on voxelised visible
 views of the procedural strawberries match the paper's measured levels (0 %, 6.94 %, 28.83 %,
 63.12 %, 87.45 % at α = 0, 0.1, 0.2, 0.3, 0.4) with the shipped scenarios' base camera
-(a mast camera 0.39–0.61 m away, looking down at the hanging fruit by 11–35°): ``d = 0.060 m``,
-``t_leaf = 0.036 m`` (fitted with ``--fit`` on 200 views). The fit depends on the viewing geometry: for a camera
+measured on fruit as the harvest perceives them (``--source scene``: built greenhouse worlds, mast camera
+0.39–0.61 m away looking down 11–35°, 1.25 mm voxels, eroded masks): ``d = 0.056 m``, ``t_leaf = 0.027 m``
+(fitted with ``--fit`` on 150 views). The fit depends on the viewing geometry and the preprocessing: fruit
+rendered alone (``--source isolated``) keep more edge points and fit a larger leaf. The fit depends on the viewing geometry: for a camera
 below the fruit looking up, ``d = 0.055 m``, ``t_leaf = 0.030 m`` fit best; re-fit when the camera moves. ``t_leaf``
 is close to the fruit width, so at large α the leaf reaches nearly through the fruit.
 """
@@ -57,8 +59,8 @@ class LeafModel:
         alpha_max: the largest occlusion level (paper: 0.4); minor semi-axis ``b = α_max·a``.
     """
 
-    d: float = 0.060
-    t_leaf: float = 0.036
+    d: float = 0.056
+    t_leaf: float = 0.027
     alpha_max: float = 0.4
 
     def __post_init__(self) -> None:

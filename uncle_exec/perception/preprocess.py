@@ -11,10 +11,12 @@ Steps, each a small function on plain arrays:
 
 Voxel size: the paper's ``v_s = 0.05 m`` with ``n_min = 30`` is larger than a whole strawberry
 (25–45 mm long), so it would turn each fruit into at most a couple of points. The defaults here are
-``v_s = 2 mm`` and ``n_min = 3``: 2 mm is ≤ 1/12 of the smallest fruit width, so the shape survives
-(a few hundred points per visible fruit), while at the working distances (0.25–0.6 m, a D435i-like
-615 px focal length gives 0.4–1.0 mm pixels) a front-facing surface fills a 2 mm voxel with 4–25 pixels,
-so the support threshold of 3 drops isolated flying pixels but keeps real surface.
+``v_s = 1.25 mm`` and ``n_min = 2``: 1.25 mm is ≤ 1/20 of the smallest fruit width, so the shape survives
+with ~600–900 points per visible fruit, enough that a fruit 87 % hidden by the synthetic leaf (the paper's
+α = 0.4 level) still keeps ~100 points. At the working distances (0.39–0.61 m from the mast camera; a
+D435i-like 615 px focal length gives 0.6–1.0 mm pixels) a front-facing surface fills a 1.25 mm voxel with
+1.6–4 pixels, so the support threshold of 2 drops isolated flying pixels but keeps real surface.
+(2 mm voxels gave ~300 points, and α = 0.4 left most fruit below the decision's 30-point minimum.)
 """
 
 from __future__ import annotations
@@ -43,8 +45,8 @@ class PreprocessParams:
     """
 
     median_ksize: int = 5
-    voxel_size: float = 0.002
-    n_min: int = 3
+    voxel_size: float = 0.00125
+    n_min: int = 2
     mask_erode_px: int = 1
     outlier_neighbors: int = 16
     outlier_std: float = 3.0

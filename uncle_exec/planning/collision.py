@@ -26,7 +26,7 @@ import numpy as np
 from ..geometry import ObstacleSpec
 from ..robot import RobotModel
 from .kinematics import BatchKinematics, SphereModel, displacement_weights
-from .obstacles import ObstacleSet, bounding_radius, coal_shape, rounding_radius, validate_spec
+from .obstacles import ObstacleError, ObstacleSet, bounding_radius, coal_shape, rounding_radius, validate_spec
 
 log = logging.getLogger(__name__)
 
@@ -141,11 +141,77 @@ class _RobotGeometry:
 _GEOMETRY_CACHE: dict[tuple[int, float], _RobotGeometry] = {}
 
 
+_KIN_CACHE: dict[int, tuple[RobotModel, BatchKinematics]] = {}
+
+
+def _batch_kinematics(robot: RobotModel) -> BatchKinematics:
+    hit = _KIN_CACHE.get(id(robot))
+    if hit is None or hit[0] is not robot:
+        hit = _KIN_CACHE[id(robot)] = (robot, BatchKinematics(robot))
+    return hit[1]
+
+
 def _robot_geometry(robot: RobotModel, finger_width: float) -> _RobotGeometry:
     key = (id(robot), round(float(finger_width), 6))
     if key not in _GEOMETRY_CACHE:
         _GEOMETRY_CACHE[key] = _RobotGeometry(robot, finger_width)
     return _GEOMETRY_CACHE[key]
+
+
+class PreparedObstacles:
+    """Robot-independent obstacle data of one scene, shared by every :class:`CollisionWorld` built on it.
+
+    Validating the specs, moving them into the base frame, the distance-bound arrays (hull support
+    planes included) and the coal shapes (built on first use, then kept) cost milliseconds per world;
+    a scene planned many times (every fruit of a layout, pick and place) pays them once.
+
+    Args:
+        specs: obstacle specs in the *world* frame.
+        T_world_base: (4, 4) robot base pose in the world.
+        skip_invalid: leave malformed specs out instead of raising.
+
+    Raises:
+        ObstacleError: a malformed spec (unless ``skip_invalid``).
+    """
+
+    def __init__(self, specs: list[ObstacleSpec], T_world_base: np.ndarray, skip_invalid: bool = False):
+        self.T_world_base = np.array(T_world_base, dtype=float)
+        T_base_world = np.linalg.inv(self.T_world_base)
+        self.specs = []
+        for spec in specs:
+            try:
+                validate_spec(spec)
+            except ObstacleError:
+                if not skip_invalid:
+                    raise
+                continue  # left out: a world that models it builds afresh and reports it
+            self.specs.append(spec)
+        self.obstacles = [_Obstacle(s, T_base_world @ np.asarray(s.pose, dtype=float)) for s in self.specs]
+        self.index = {id(s): i for i, s in enumerate(self.specs)}
+        self.obs_set = ObstacleSet(self.specs, np.array([o.T_base_obs for o in self.obstacles]).reshape(-1, 4, 4))
+        self.rounding = np.array([rounding_radius(s) for s in self.specs])
+        self._reqs: dict[float, list] = {}
+
+    def indices(self, specs: list[ObstacleSpec]) -> np.ndarray | None:
+        """Positions of ``specs`` (the very objects) among the prepared ones, or None if one is not there."""
+        out = [self.index.get(id(s), -1) for s in specs]
+        if any(i < 0 or self.specs[i] is not s for i, s in zip(out, specs)):
+            return None
+        return np.array(out, dtype=int)
+
+    def requests(self, eff_margin: float) -> list:
+        """One coal request per prepared obstacle, security margin ``eff_margin`` + its rounding radius."""
+        key = round(float(eff_margin), 12)
+        if key not in self._reqs:
+            import coal
+
+            reqs = []
+            for r in self.rounding:
+                req = coal.CollisionRequest()
+                req.security_margin = float(eff_margin + r)
+                reqs.append(req)
+            self._reqs[key] = reqs
+        return self._reqs[key]
 
 
 class CollisionWorld:
@@ -158,12 +224,14 @@ class CollisionWorld:
         margin: distance [m] kept from every obstacle.
         resolution: largest displacement [m] of any robot point between checked states of an edge.
         finger_width: jaw opening [m] the fingers are modelled at (default fully open).
+        prepared: the scene's :class:`PreparedObstacles` (same ``T_world_base``) holding every spec of
+            ``obstacles``; its arrays and coal shapes are reused. Ignored (everything built afresh) when
+            a spec is not among them or the base pose differs. The answers are the same either way.
     """
 
     def __init__(self, robot: RobotModel, obstacles: list[ObstacleSpec], T_world_base: np.ndarray,
-                 margin: float = 0.002, resolution: float = 0.002, finger_width: float | None = None):
-        import coal
-
+                 margin: float = 0.002, resolution: float = 0.002, finger_width: float | None = None,
+                 prepared: PreparedObstacles | None = None):
         self.robot = robot
         self.margin = float(margin)
         self.resolution = float(resolution)
@@ -172,27 +240,28 @@ class CollisionWorld:
         fw = robot.gripper_max_width if finger_width is None else float(np.clip(finger_width, 0.0, robot.gripper_max_width))
         self.finger_width = fw
         self.geo = _robot_geometry(robot, fw)
-        self.kin = BatchKinematics(robot)
+        self.kin = _batch_kinematics(robot)
         self.weights = self.geo.weights
         self.tcp_in_j6 = np.array(robot.pin_model.frames[robot.tcp_frame_id].placement.homogeneous)
-        T_base_world = np.linalg.inv(self.T_world_base)
-        self.obstacles: list[_Obstacle] = []
-        for spec in obstacles:
-            validate_spec(spec)
-            self.obstacles.append(_Obstacle(spec, T_base_world @ np.asarray(spec.pose, dtype=float)))
+        idx = None
+        if prepared is not None and np.array_equal(prepared.T_world_base, self.T_world_base):
+            idx = prepared.indices(list(obstacles))
+        if idx is None:
+            prepared = PreparedObstacles(list(obstacles), self.T_world_base)
+            idx = np.arange(len(prepared.specs), dtype=int)
+        self.obstacles: list[_Obstacle] = [prepared.obstacles[i] for i in idx]
         self.names = [o.spec.name for o in self.obstacles]
-        self.obs_centres = np.array([o.T_base_obs[:3, 3] for o in self.obstacles]).reshape(-1, 3)
-        self.obs_radii = np.array([o.radius for o in self.obstacles])
-        self.obs_set = ObstacleSet([o.spec for o in self.obstacles],
-                                   np.array([o.T_base_obs for o in self.obstacles]).reshape(-1, 4, 4))
+        self.obs_set = prepared.obs_set.subset(idx)
+        self.obs_centres = self.obs_set.centre
+        self.obs_radii = self.obs_set.radius
         # one request per obstacle: a rounded hull adds its rounding radius to the margin (exact offset)
-        self._reqs = []
-        for o in self.obstacles:
-            req = coal.CollisionRequest()
-            req.security_margin = self.eff_margin + rounding_radius(o.spec)
-            self._reqs.append(req)
+        reqs = prepared.requests(self.eff_margin)
+        self._reqs = [reqs[i] for i in idx]
+        import coal
+
         self._coal = coal
         self._ignore_cache: dict[tuple, np.ndarray] = {}
+        self.memo: dict = {}  # derived helpers of this world (e.g. gripper screens), built once per world
         # exact self-check keeps `resolution` between links (both may move resolution / 2 per step)
         import pinocchio as pin
 
@@ -259,7 +328,11 @@ class CollisionWorld:
         ns, ls, ms = np.nonzero(cand)
         if len(ns) == 0:
             return hit
-        # level 1b: the link bounding sphere against the obstacle's distance bound
+        # level 1b: the link bounding sphere against the obstacle's axis-aligned box, then its distance bound
+        keep = self.obs_set.aabb_gaps(L[ns, ls], ms) < Lr[ls] + self.eff_margin
+        ns, ls, ms = ns[keep], ls[keep], ms[keep]
+        if len(ns) == 0:
+            return hit
         keep = self.obs_set.pair_bounds(L[ns, ls], ms) < Lr[ls] + self.eff_margin
         ns, ls, ms = ns[keep], ls[keep], ms[keep]
         if len(ns) == 0:
@@ -389,6 +462,10 @@ class CollisionWorld:
             near = np.einsum("npmk,npmk->npm", diff, diff) < (reach * reach)[None]
             near &= ~self._prim_ignored(ctx)[None]
             ns, ps, ms = np.nonzero(near)
+            # the obstacles' axis-aligned boxes (tight for long boxes and stems): a pair that far apart
+            # is at least the cap apart
+            sel = self.obs_set.aabb_gaps(L[ns, ps], ms) - Lr[ps] < CLEARANCE_CAP
+            ns, ps, ms = ns[sel], ps[sel], ms[sel]
             if len(ns):
                 d = self.obs_set.pair_bounds(L[ns, ps], ms) - Lr[ps]
                 fine = np.nonzero((d < CLEARANCE_REFINE) & (ps < len(geo.link_bounds.radius)))[0]

@@ -138,10 +138,18 @@ class GripperScreen:
         if len(cols) == 0:
             return out
         Cp = np.einsum("nij,pj->npi", poses[:, :3, :3], self.part_c) + poses[:, None, :3, 3]  # (n, P, 3)
-        gap = np.linalg.norm(Cp[:, :, None] - w.obs_centres[cols][None, None], axis=3) - w.obs_radii[cols] \
-            - self.part_r[:, None]
-        ks, ps, mc = np.nonzero(gap < cap)
+        # bounding-sphere gaps below cap: squared distances by one matrix product (a hair wide)
+        Oc, Or = w.obs_centres[cols], w.obs_radii[cols]
+        flat = Cp.reshape(-1, 3)
+        d2 = (np.einsum("ki,ki->k", flat, flat)[:, None] + np.einsum("mi,mi->m", Oc, Oc)[None]
+              - 2.0 * (flat @ Oc.T)).reshape(n, P, len(cols))
+        lim = Or[None, None] + self.part_r[None, :, None] + cap
+        ks, ps, mc = np.nonzero(d2 < lim * lim + 1e-9)
         ms = cols[mc]
+        # the obstacle's axis-aligned box rules out most pairs with long boxes and stems. A pair kept here
+        # but beyond cap can only measure ≥ cap in :meth:`clearance`, which then ignores it.
+        sel = w.obs_set.aabb_gaps(Cp[ks, ps], ms) - self.part_r[ps] < cap
+        ks, ps, ms = ks[sel], ps[sel], ms[sel]
         if len(ks):
             lb = w.obs_set.pair_bounds(Cp[ks, ps], ms) - self.part_r[ps]
             keep = lb < cap

@@ -122,12 +122,8 @@ class SphereModel:
 
     def world_centres(self, frames: np.ndarray) -> np.ndarray:
         """(N, S, 3) sphere centres in the base frame from joint frames (N, 7, 4, 4)."""
-        out = np.empty((frames.shape[0], len(self.radius), 3))
-        for j in np.unique(self.joint):
-            idx = np.nonzero(self.joint == j)[0]
-            R, t = frames[:, j, :3, :3], frames[:, j, :3, 3]
-            out[:, idx] = np.matmul(R, self.centre[idx].T).transpose(0, 2, 1) + t[:, None, :]
-        return out
+        F = frames[:, self.joint]  # (N, S, 4, 4) each sphere's joint frame
+        return np.einsum("nsij,sj->nsi", F[:, :, :3, :3], self.centre) + F[:, :, :3, 3]
 
     def subset(self, mask: np.ndarray) -> SphereModel:
         return SphereModel(self.joint[mask], self.centre[mask], self.radius[mask], self.geom[mask])

@@ -238,6 +238,37 @@ class DistanceBound:
         raise ObstacleError(f"unknown shape {self.shape!r}")
 
 
+def _aabbs(specs: list[ObstacleSpec], poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(M, 3) lower and upper corners of the axis-aligned boxes holding each obstacle (frame of ``poses``)."""
+    m = len(specs)
+    lo, hi = np.zeros((m, 3)), np.zeros((m, 3))
+    for i, (spec, T) in enumerate(zip(specs, poses)):
+        R, c = np.asarray(T[:3, :3]), np.asarray(T[:3, 3])
+        s = np.atleast_1d(np.asarray(spec.size, dtype=float))
+        if spec.shape == "sphere":
+            e = np.full(3, s[0])
+        elif spec.shape == "box":
+            e = np.abs(R) @ s[:3]
+        elif spec.shape in ("cylinder", "capsule"):
+            a = R[:, 2]
+            e = np.abs(a) * s[1] / 2.0 + s[0] * (1.0 if spec.shape == "capsule" else np.sqrt(np.clip(1.0 - a * a, 0.0, 1.0)))
+        elif spec.shape == "ellipsoid":
+            e = np.sqrt(((R * s[:3][None]) ** 2).sum(axis=1))
+        elif spec.shape == "hull":
+            v = np.asarray(spec.vertices, dtype=float) @ R.T
+            r = rounding_radius(spec)
+            lo[i], hi[i] = c + v.min(axis=0) - r, c + v.max(axis=0) + r
+            continue
+        else:
+            e = np.full(3, bounding_radius(spec))
+        lo[i], hi[i] = c - e, c + e
+    # a hair wider than exact: the boxes only ever rule pairs out
+    return lo - 1e-9, hi + 1e-9
+
+
+GROUPED_PAIRS = 2048
+"""Above this many (point, obstacle) pairs :meth:`ObstacleSet.pair_bounds` works obstacle by obstacle."""
+
 _SHAPE_CODES = {"sphere": 0, "box": 1, "cylinder": 2, "capsule": 3, "ellipsoid": 4, "hull": 5}
 
 
@@ -275,12 +306,41 @@ class ObstacleSet:
             if p is not None:
                 self.normals[i, : len(p[1])], self.offsets[i, : len(p[1])] = p
         self.present = set(self.code.tolist())
+        self.lo, self.hi = _aabbs(specs, poses)
+
+    def aabb_gaps(self, points: np.ndarray, idx: np.ndarray) -> np.ndarray:
+        """Distance [m] from ``points[k]`` (K, 3) to the axis-aligned box (reference frame) holding obstacle
+        ``idx[k]`` (K,), 0 inside; a lower bound of the distance to the shape, tight for the long thin
+        boxes and cylinders a bounding sphere fits badly."""
+        d = np.maximum(np.maximum(self.lo[idx] - points, points - self.hi[idx]), 0.0)
+        return np.sqrt(np.einsum("ki,ki->k", d, d))
 
     def __len__(self) -> int:
         return len(self.code)
 
+    def subset(self, idx: np.ndarray) -> ObstacleSet:
+        """The obstacles ``idx`` (K,) of this set, in that order, as a new set (arrays copied)."""
+        idx = np.asarray(idx, dtype=int)
+        out = ObstacleSet.__new__(ObstacleSet)
+        for name in ("code", "R", "t", "centre", "size", "radius", "normals", "offsets", "lo", "hi"):
+            setattr(out, name, getattr(self, name)[idx])
+        out.present = set(out.code.tolist())
+        return out
+
     def pair_bounds(self, points: np.ndarray, idx: np.ndarray) -> np.ndarray:
-        """Lower bound [m] of the distance from ``points[k]`` (K, 3) to obstacle ``idx[k]`` (K,); (K,)."""
+        """Lower bound [m] of the distance from ``points[k]`` (K, 3) to obstacle ``idx[k]`` (K,); (K,).
+
+        Many pairs on few obstacles go obstacle by obstacle (one dense transform each instead of a gathered
+        rotation per pair)."""
+        idx = np.asarray(idx)
+        if len(idx) > GROUPED_PAIRS:
+            out = np.empty(len(idx))
+            order = np.argsort(idx, kind="stable")
+            sidx = idx[order]
+            cuts = np.flatnonzero(np.diff(sidx)) + 1
+            for rows in np.split(order, cuts):
+                out[rows] = self.point_bounds(points[rows], int(idx[rows[0]]))
+            return out
         out = np.empty(len(idx))
         code = self.code[idx]
         for c in self.present:
@@ -313,6 +373,28 @@ class ObstacleSet:
                     res[rows] = (p[rows] @ self.normals[m].T + self.offsets[m]).max(axis=1)
                 out[sel] = res
         return out
+
+    def point_bounds(self, points: np.ndarray, m: int) -> np.ndarray:
+        """Lower bound [m] of the distance from every point (K, 3) to obstacle ``m``; (K,)."""
+        c, s = int(self.code[m]), self.size[m]
+        if c == 0:
+            d = points - self.centre[m]
+            return np.sqrt(np.einsum("ki,ki->k", d, d)) - s[0]
+        p = points @ self.R[m].T + self.t[m]
+        if c == 1:
+            q = np.abs(p) - s
+            qp = np.maximum(q, 0.0)
+            return np.sqrt(np.einsum("ki,ki->k", qp, qp)) + np.minimum(q.max(axis=1), 0.0)
+        if c == 2:
+            q = np.stack([np.hypot(p[:, 0], p[:, 1]) - s[0], np.abs(p[:, 2]) - s[1] / 2.0], axis=1)
+            qp = np.maximum(q, 0.0)
+            return np.sqrt(np.einsum("ki,ki->k", qp, qp)) + np.minimum(q.max(axis=1), 0.0)
+        if c == 3:
+            z = np.clip(p[:, 2], -s[1] / 2.0, s[1] / 2.0)
+            return np.sqrt(p[:, 0] ** 2 + p[:, 1] ** 2 + (p[:, 2] - z) ** 2) - s[0]
+        if c == 4:
+            return s.min() * (np.linalg.norm(p / s, axis=1) - 1.0)
+        return (p @ self.normals[m].T + self.offsets[m]).max(axis=1)
 
     def all_bounds(self, points: np.ndarray) -> np.ndarray:
         """(K, M) lower bounds of the distance from every point (K, 3) to every obstacle."""

@@ -27,8 +27,9 @@ import numpy as np
 
 from ..geometry import ObstacleSpec, invert_pose, make_pose
 from ..robot import RobotModel
-from .collision import CheckContext, CheckStats, CollisionWorld
+from .collision import CheckContext, CheckStats, CollisionWorld, PreparedObstacles
 from .grasp_screen import ROOMY, GraspVariant, GripperScreen, grasp_variants, line_poses
+from .blas import blas_single_threaded
 from .cartesian import cartesian_line
 from .ik import solve_ik
 from .joint_planner import plan_joint_path
@@ -165,14 +166,56 @@ def _check_pose(T: np.ndarray, what: str) -> str | None:
     return None
 
 
+def _scene_fingerprint(scene: PlanningScene) -> tuple:
+    """What a scene's cached collision data depends on: the obstacle objects, their shapes and poses,
+    and the base pose (a scene edited in place gets fresh data)."""
+    parts = [np.asarray(scene.T_world_base, dtype=float).tobytes()]
+    for s in scene.obstacles:
+        v = b"" if s.vertices is None else np.asarray(s.vertices, dtype=float).tobytes()
+        parts.append(b"|".join([str((id(s), s.name, s.kind, s.shape, s.fruit_id)).encode(),
+                                np.asarray(s.pose, dtype=float).tobytes(), np.asarray(s.size, dtype=float).tobytes(), v]))
+    return hash(tuple(parts)), len(parts)
+
+
+WORLD_CACHE_SIZE = 64
+"""Collision worlds kept per scene (one per target fruit, profile and jaw opening)."""
+
+
+def _scene_cache(scene: PlanningScene) -> dict:
+    """The scene's planning cache (prepared obstacles, built worlds), reset when the scene changed."""
+    fp = _scene_fingerprint(scene)
+    cache = scene.__dict__.get("_planning_cache")
+    if cache is None or cache["fingerprint"] != fp:
+        cache = {"fingerprint": fp, "prepared": None, "worlds": {}}
+        scene.__dict__["_planning_cache"] = cache
+    return cache
+
+
 def _world_for(scene: PlanningScene, profile: PlannerProfile, target_fruit_id: int | None,
                target_centre: np.ndarray | None, target_radius: float | None):
-    """Collision world with the modelled obstacles; returns (world, target obstacle name or None)."""
+    """Collision world with the modelled obstacles; returns (world, target obstacle name or None).
+
+    Worlds are cached on the scene (keyed on the profile's collision settings, the target and the jaw
+    opening); the obstacle arrays and coal shapes are shared by all worlds of one scene."""
+    opening = None
+    if target_radius is not None:
+        # rounded up to OPENING_STEP: the fingers' geometry is cached per opening, and a wider modelled
+        # opening is the one the gripper is then opened to (plan.finger_width)
+        opening = np.ceil((2.0 * target_radius + profile.pregrasp_opening) / OPENING_STEP - 1e-9) * OPENING_STEP
+    given = [s for s in scene.obstacles if s.kind == "fruit" and s.fruit_id == target_fruit_id] \
+        if target_fruit_id is not None else []
+    cache = _scene_cache(scene)
+    key = None
+    if given or target_fruit_id is None:  # a synthesised target sphere depends on the grasp: not cached
+        kinds = tuple(sorted({s.kind for s in scene.obstacles if profile.models_kind(s.kind)}))
+        key = (id(scene.robot), kinds, profile.margin, profile.motion_resolution, target_fruit_id,
+               None if opening is None else round(float(opening), 9))
+        if key in cache["worlds"]:
+            return cache["worlds"][key]
     specs = [s for s in scene.obstacles if profile.models_kind(s.kind) and not
              (s.kind == "fruit" and s.fruit_id == target_fruit_id)]
     target_name = None
     if target_fruit_id is not None:
-        given = [s for s in scene.obstacles if s.kind == "fruit" and s.fruit_id == target_fruit_id]
         if given:
             specs += given
             target_name = given[0].name
@@ -180,16 +223,18 @@ def _world_for(scene: PlanningScene, profile: PlannerProfile, target_fruit_id: i
             target_name = f"fruit_{target_fruit_id}"
             specs.append(ObstacleSpec(target_name, "fruit", "sphere", np.array([target_radius]),
                                       make_pose(target_centre), fruit_id=target_fruit_id))
-    opening = None
-    if target_radius is not None:
-        # rounded up to OPENING_STEP: the fingers' geometry is cached per opening, and a wider modelled
-        # opening is the one the gripper is then opened to (plan.finger_width)
-        opening = np.ceil((2.0 * target_radius + profile.pregrasp_opening) / OPENING_STEP - 1e-9) * OPENING_STEP
+    if cache["prepared"] is None:
+        cache["prepared"] = PreparedObstacles(list(scene.obstacles), scene.T_world_base, skip_invalid=True)
     world = CollisionWorld(scene.robot, specs, scene.T_world_base, profile.margin, profile.motion_resolution,
-                           finger_width=opening)
+                           finger_width=opening, prepared=cache["prepared"])
+    if key is not None:
+        if len(cache["worlds"]) >= WORLD_CACHE_SIZE:
+            cache["worlds"].pop(next(iter(cache["worlds"])))
+        cache["worlds"][key] = (world, target_name)
     return world, target_name
 
 
+@blas_single_threaded
 def plan_pick(scene: PlanningScene, target_fruit_id: int, grasp, profile: PlannerProfile | str = "fruit_aware"
               ) -> PickPlan | PlanFailure:
     """Plan transit, approach, lift and retreat for ``grasp`` (a ``Grasp``: world ``pose`` (4, 4), ``width`` [m]).
@@ -241,7 +286,11 @@ def plan_pick(scene: PlanningScene, target_fruit_id: int, grasp, profile: Planne
     # (rolls, then tilts), screened gripper-only first so that blocked variants cost no IK
     tried: list[tuple[str, tuple]] = []
     screened_out: list[tuple[str, tuple]] = []
-    screen = GripperScreen(world, ignore=held) if world.obstacles else None
+    screen = None
+    if world.obstacles:
+        screen = world.memo.get(("screen", held))
+        if screen is None:
+            screen = world.memo[("screen", held)] = GripperScreen(world, ignore=held)
     q_pre = None
     for var in _ordered_variants(T_grasp, T_bw, profile, screen, world, screened_out):
         if var.tilted and tried and not screened_out and not any(g[1] in COLLISION_REASONS for _, g in tried):
@@ -314,20 +363,19 @@ def _ordered_variants(T_grasp, T_bw, profile: PlannerProfile, screen, world: Col
         if not group:
             continue
         # every variant's poses at once: the pre-grasp pose, then its approach, lift and retreat lines
-        sweeps = []
-        for var in group:
-            W = {k: T_bw @ v for k, v in grasp_poses(var.T_world, profile).items()}
-            lines = [line_poses(W["pregrasp"], W["grasp"], SCREEN_STEP), line_poses(W["grasp"], W["lift"], 2 * SCREEN_STEP),
-                     line_poses(W["lift"], W["retreat"], 2 * SCREEN_STEP)]
-            sweeps.append((np.concatenate([W["pregrasp"][None]] + lines), np.cumsum([1] + [len(x) for x in lines])))
+        sweeps = _screen_sweeps(np.array([v.T_world for v in group]), T_bw, profile)
         starts = np.concatenate([[0], np.cumsum([len(sw) for sw, _ in sweeps])])
         lb_all = screen.bounds(np.concatenate([sw for sw, _ in sweeps]), cap)
+        pose_min = lb_all.reshape(len(lb_all), -1).min(axis=1, initial=np.inf)  # (n,) nothing within cap: inf
         tight: list[tuple[float, int, GraspVariant]] = []
         for i, (var, (poses, ends)) in enumerate(zip(group, sweeps)):
             lb = lb_all[starts[i]:starts[i + 1]]
+            pm = pose_min[starts[i]:starts[i + 1]]
             # the pre-grasp pose alone first (its own failure reason), then the three lines
             c = cap
             for sl in (slice(0, 1), slice(1, None)):
+                if pm[sl].min() >= cap:  # no part within cap of any obstacle: the clearance is the cap
+                    continue
                 ci, near, at = screen.clearance(poses[sl], cap, world.margin, part_lb=lb[sl])
                 if ci < world.margin:
                     if sl.start == 0:
@@ -352,6 +400,39 @@ def _ordered_variants(T_grasp, T_bw, profile: PlannerProfile, screen, world: Col
                     tight.append((-c, i, var))
         for _, _, var in sorted(tight, key=lambda t: (t[0], t[1])):
             yield var
+
+
+def _screen_sweeps(T_world: np.ndarray, T_bw: np.ndarray, profile: PlannerProfile) -> list[tuple[np.ndarray, np.ndarray]]:
+    """For variant grasp poses ``T_world`` (V, 4, 4): each one's screened base-frame TCP poses (n, 4, 4) — the
+    pre-grasp pose, then its approach, lift and retreat lines (:func:`line_poses` spacing) — and the
+    cumulative pose counts (4,) of those four parts. All variants at once (same poses as one by one)."""
+    T = np.asarray(T_world, dtype=float)
+    a = T[:, :3, 2]
+    W = {"grasp": T.copy(), "pregrasp": T.copy(), "lift": T.copy()}
+    W["pregrasp"][:, :3, 3] -= profile.standoff * a
+    W["lift"][:, :3, 3] += -profile.lift_back * a + np.array([0.0, 0.0, profile.lift_up])
+    W["retreat"] = W["lift"].copy()
+    W["retreat"][:, :3, 3] -= profile.retreat * a
+    W = {k: T_bw @ v for k, v in W.items()}
+    lines = [_lines(W["pregrasp"], W["grasp"], SCREEN_STEP), _lines(W["grasp"], W["lift"], 2 * SCREEN_STEP),
+             _lines(W["lift"], W["retreat"], 2 * SCREEN_STEP)]
+    return [(np.concatenate([W["pregrasp"][v][None]] + [ln[v] for ln in lines]),
+             np.cumsum([1] + [len(ln[v]) for ln in lines])) for v in range(len(T))]
+
+
+def _lines(Ta: np.ndarray, Tb: np.ndarray, step: float) -> list[np.ndarray]:
+    """:func:`line_poses` for pose pairs ``Ta``, ``Tb`` (V, 4, 4): V arrays (n_v + 1, 4, 4)."""
+    d = np.linalg.norm(Tb[:, :3, 3] - Ta[:, :3, 3], axis=1)
+    n = np.maximum(1, np.ceil(d / step).astype(int))
+    out: list[np.ndarray] = [None] * len(Ta)  # type: ignore[list-item]
+    for m in np.unique(n):
+        vs = np.nonzero(n == m)[0]
+        s = np.linspace(0.0, 1.0, m + 1)[None, :, None]
+        poses = np.repeat(Tb[vs][:, None], m + 1, axis=1)
+        poses[:, :, :3, 3] = Ta[vs][:, None, :3, 3] + s * (Tb[vs][:, None, :3, 3] - Ta[vs][:, None, :3, 3])
+        for k, v in enumerate(vs):
+            out[v] = poses[k]
+    return out
 
 
 def grasp_rolls(profile: PlannerProfile) -> list[float]:
@@ -412,6 +493,7 @@ def _grasp_side(robot, world, poses, q_start, profile, ctx_transit, ctx_approach
     return res.q, segs
 
 
+@blas_single_threaded
 def plan_place(scene: PlanningScene, q_start: np.ndarray, T_world_drop: np.ndarray,
                profile: PlannerProfile | str = "fruit_aware", attached_radius: float | None = None,
                ) -> PathSegment | PlanFailure:
