@@ -121,9 +121,22 @@ class SphereModel:
         return SphereModel(np.array(joints), np.array(centres), np.array(radii), np.array(geoms))
 
     def world_centres(self, frames: np.ndarray) -> np.ndarray:
-        """(N, S, 3) sphere centres in the base frame from joint frames (N, 7, 4, 4)."""
-        F = frames[:, self.joint]  # (N, S, 4, 4) each sphere's joint frame
-        return np.einsum("nsij,sj->nsi", F[:, :, :3, :3], self.centre) + F[:, :, :3, 3]
+        """(N, S, 3) sphere centres in the base frame from joint frames (N, 7, 4, 4) (the centres are read once,
+        on the first call: edit ``centre`` before that)."""
+        out = np.empty((frames.shape[0], len(self.radius), 3))
+        for j, idx, cT in self._groups():
+            R, t = frames[:, j, :3, :3], frames[:, j, :3, 3]
+            out[:, idx] = np.matmul(R, cT).transpose(0, 2, 1) + t[:, None, :]
+        return out
+
+    def _groups(self) -> list[tuple[int, np.ndarray, np.ndarray]]:
+        """(joint, sphere indices, their centres (3, k)) per parent joint, computed once."""
+        g = self.__dict__.get("_group_cache")
+        if g is None:
+            g = [(int(j), idx, self.centre[idx].T.copy()) for j in np.unique(self.joint)
+                 for idx in [np.nonzero(self.joint == j)[0]]]
+            self.__dict__["_group_cache"] = g
+        return g
 
     def subset(self, mask: np.ndarray) -> SphereModel:
         return SphereModel(self.joint[mask], self.centre[mask], self.radius[mask], self.geom[mask])
