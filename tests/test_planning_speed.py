@@ -173,24 +173,32 @@ def test_cached_scene_plans_equal_fresh_scene_plans_and_follow_edits(robot):
     grasps = {i: centroid_grasp(s.pose[:3, 3], T_WB, 0.04, 0.35) for i, s in
               ((s.fruit_id, s) for s in scene.obstacles if s.kind == "fruit")}
     outcomes = []
-    for prof in ("fruit_aware", "naive"):
+    # a generous budget: under a loaded machine a 1 s budget could end one run and not the other
+    profiles = [load_profile(n).model_copy(update={"time_budget": 20.0}) for n in ("fruit_aware", "naive")]
+    for prof in profiles:
         for fid, g in grasps.items():
             cached = plan_pick(scene, fid, g, prof)
             again = plan_pick(scene, fid, g, prof)
             fresh = plan_pick(_scene(robot, np.random.default_rng(5)), fid, g, prof)
-            assert _same(cached, again) and _same(cached, fresh), (prof, fid)
-            outcomes.append(isinstance(cached, PlanFailure))
-    assert not all(outcomes)  # some plans succeed: the comparison covers real paths
+            assert _same(cached, again) and _same(cached, fresh), (prof.name, fid)
+            outcomes.append((prof, fid, cached))
+    ok = [(p, f, c) for p, f, c in outcomes if not isinstance(c, PlanFailure)]
+    assert ok  # some plans succeed: the comparison covers real paths
     assert len(scene.__dict__["_planning_cache"]["worlds"]) >= len(grasps)
-    # edit in place: move the shelf up under the fruit, and drop a stem from the list
-    fid = next(iter(grasps))
-    scene.obstacles[1].pose[:3, 3] = (0.42, 0.0, 0.93)
-    scene.obstacles = [s for s in scene.obstacles if s.name != "peduncle_3"]
-    edited = plan_pick(scene, fid, grasps[fid], "fruit_aware")
+    # edit in place: move the shelf to where the gripper waits before a planned approach, drop a stem
+    prof, fid, plan = ok[0]
+    T_pre = grasp_poses(plan.T_world_grasp, prof)["pregrasp"]
+
+    def edit(sc: PlanningScene) -> None:
+        sc.obstacles[1].pose[:3, 3] = T_pre[:3, 3]
+        sc.obstacles = [s for s in sc.obstacles if s.name != "peduncle_3"]
+
+    edit(scene)
+    edited = plan_pick(scene, fid, grasps[fid], prof)
+    assert not _same(edited, plan)  # the edit matters
     ref_scene = _scene(robot, np.random.default_rng(5))
-    ref_scene.obstacles[1].pose[:3, 3] = (0.42, 0.0, 0.93)
-    ref_scene.obstacles = [s for s in ref_scene.obstacles if s.name != "peduncle_3"]
-    assert _same(edited, plan_pick(ref_scene, fid, grasps[fid], "fruit_aware"))
+    edit(ref_scene)
+    assert _same(edited, plan_pick(ref_scene, fid, grasps[fid], prof))
 
 
 def test_single_threaded_blas_nests_and_keeps_results():
@@ -201,5 +209,6 @@ def test_single_threaded_blas_nests_and_keeps_results():
         with single_threaded_blas():
             inner = a @ b
         mid = a @ b
-    np.testing.assert_allclose(inner, ref, rtol=1e-12, atol=1e-12)
-    np.testing.assert_allclose(mid, ref, rtol=1e-12, atol=1e-12)
+    after = a @ b
+    for x in (inner, mid, after):
+        np.testing.assert_allclose(x, ref, rtol=1e-12, atol=1e-12)

@@ -10,6 +10,7 @@ from collections import Counter
 import numpy as np
 
 from ..console import emit, progress
+from .blas import blas_single_threaded
 
 log = logging.getLogger(__name__)
 
@@ -26,8 +27,10 @@ def register_bench(sub) -> None:
     p.set_defaults(func=run)
 
 
+@blas_single_threaded
 def _checker_speed(world, scene, profile, n: int = 256, repeats: int = 20) -> dict:
-    """States/s of the batched checker vs a per-state coal loop on the same configurations (same answers)."""
+    """States/s of the batched checker vs a per-state coal loop on the same configurations (same answers),
+    with single-threaded BLAS like the planner's entry points."""
     import coal
 
     from .collision import CollisionWorld

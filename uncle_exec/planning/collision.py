@@ -26,12 +26,13 @@ import numpy as np
 from ..geometry import ObstacleSpec
 from ..robot import RobotModel
 from .kinematics import BatchKinematics, SphereModel, displacement_weights
-from .obstacles import ObstacleError, ObstacleSet, bounding_radius, coal_shape, rounding_radius, validate_spec
+from .prepared import PreparedObstacles, _Obstacle  # noqa: F401  (PreparedObstacles is part of this module's API)
 
 log = logging.getLogger(__name__)
 
 FINGER_GEOMS = ("finger_left", "finger_right")
 CLEARANCE_CAP = 0.05  # m: clearances are computed up to this (more is never needed to certify a step)
+SQ_SLACK = 1e-12  # m²: squared-distance broad-phase tests are widened by this (far above their rounding)
 CLEARANCE_REFINE = 0.01  # m: below this a primitive's bounding-sphere clearance is refined with its spheres
 
 
@@ -59,25 +60,6 @@ class CheckStats:
     states: int = 0
     narrow: int = 0
     edges: int = 0
-
-
-class _Obstacle:
-    """One obstacle in the base frame; its coal shape is built on first use (most never need it)."""
-
-    def __init__(self, spec: ObstacleSpec, T_base_obs: np.ndarray):
-        import coal
-
-        self.spec = spec
-        self.T_base_obs = T_base_obs
-        self.radius = bounding_radius(spec)
-        self.transform = coal.Transform3s(T_base_obs[:3, :3], T_base_obs[:3, 3])
-        self._shape = None
-
-    @property
-    def shape(self):
-        if self._shape is None:
-            self._shape = coal_shape(self.spec)
-        return self._shape
 
 
 class _RobotGeometry:
@@ -158,62 +140,6 @@ def _robot_geometry(robot: RobotModel, finger_width: float) -> _RobotGeometry:
     return _GEOMETRY_CACHE[key]
 
 
-class PreparedObstacles:
-    """Robot-independent obstacle data of one scene, shared by every :class:`CollisionWorld` built on it.
-
-    Validating the specs, moving them into the base frame, the distance-bound arrays (hull support
-    planes included) and the coal shapes (built on first use, then kept) cost milliseconds per world;
-    a scene planned many times (every fruit of a layout, pick and place) pays them once.
-
-    Args:
-        specs: obstacle specs in the *world* frame.
-        T_world_base: (4, 4) robot base pose in the world.
-        skip_invalid: leave malformed specs out instead of raising.
-
-    Raises:
-        ObstacleError: a malformed spec (unless ``skip_invalid``).
-    """
-
-    def __init__(self, specs: list[ObstacleSpec], T_world_base: np.ndarray, skip_invalid: bool = False):
-        self.T_world_base = np.array(T_world_base, dtype=float)
-        T_base_world = np.linalg.inv(self.T_world_base)
-        self.specs = []
-        for spec in specs:
-            try:
-                validate_spec(spec)
-            except ObstacleError:
-                if not skip_invalid:
-                    raise
-                continue  # left out: a world that models it builds afresh and reports it
-            self.specs.append(spec)
-        self.obstacles = [_Obstacle(s, T_base_world @ np.asarray(s.pose, dtype=float)) for s in self.specs]
-        self.index = {id(s): i for i, s in enumerate(self.specs)}
-        self.obs_set = ObstacleSet(self.specs, np.array([o.T_base_obs for o in self.obstacles]).reshape(-1, 4, 4))
-        self.rounding = np.array([rounding_radius(s) for s in self.specs])
-        self._reqs: dict[float, list] = {}
-
-    def indices(self, specs: list[ObstacleSpec]) -> np.ndarray | None:
-        """Positions of ``specs`` (the very objects) among the prepared ones, or None if one is not there."""
-        out = [self.index.get(id(s), -1) for s in specs]
-        if any(i < 0 or self.specs[i] is not s for i, s in zip(out, specs)):
-            return None
-        return np.array(out, dtype=int)
-
-    def requests(self, eff_margin: float) -> list:
-        """One coal request per prepared obstacle, security margin ``eff_margin`` + its rounding radius."""
-        key = round(float(eff_margin), 12)
-        if key not in self._reqs:
-            import coal
-
-            reqs = []
-            for r in self.rounding:
-                req = coal.CollisionRequest()
-                req.security_margin = float(eff_margin + r)
-                reqs.append(req)
-            self._reqs[key] = reqs
-        return self._reqs[key]
-
-
 class CollisionWorld:
     """Robot vs obstacles (+ self-collision), in the robot base frame.
 
@@ -254,6 +180,7 @@ class CollisionWorld:
         self.obs_set = prepared.obs_set.subset(idx)
         self.obs_centres = self.obs_set.centre
         self.obs_radii = self.obs_set.radius
+        self._obs_sq = np.einsum("mi,mi->m", self.obs_centres, self.obs_centres)
         # one request per obstacle: a rounded hull adds its rounding radius to the margin (exact offset)
         reqs = prepared.requests(self.eff_margin)
         self._reqs = [reqs[i] for i in idx]
@@ -321,9 +248,8 @@ class CollisionWorld:
         if held:
             L = np.concatenate([L, tcp[:, None]], axis=1)
             Lr = np.append(Lr, ctx.attached_radius)
-        diff = L[:, :, None, :] - self.obs_centres[None, None]
-        d2 = np.einsum("nlmk,nlmk->nlm", diff, diff)
-        cand = d2 < (Lr[None, :, None] + self.obs_radii[None, None, :] + self.eff_margin) ** 2
+        d2 = self._sq_dists(L)
+        cand = d2 < (Lr[None, :, None] + self.obs_radii[None, None, :] + self.eff_margin) ** 2 + SQ_SLACK
         cand &= active[:, None, None]
         ns, ls, ms = np.nonzero(cand)
         if len(ns) == 0:
@@ -410,6 +336,14 @@ class CollisionWorld:
                 hit[k] = True
         return hit
 
+    def _sq_dists(self, P: np.ndarray) -> np.ndarray:
+        """(N, K, M) squared distances [m²] from points ``P`` (N, K, 3) to the obstacle centres, by one
+        matrix product (|p|² + |o|² − 2 p·o; rounding below :data:`SQ_SLACK`)."""
+        flat = P.reshape(-1, 3)
+        O = self.obs_centres
+        d2 = np.einsum("ki,ki->k", flat, flat)[:, None] + self._obs_sq[None] - 2.0 * (flat @ O.T)
+        return d2.reshape(P.shape[0], P.shape[1], len(O))
+
     def is_free(self, q: np.ndarray, ctx: CheckContext | None = None, stats: CheckStats | None = None) -> bool:
         """True when the single configuration ``q`` (6,) is collision-free."""
         return not bool(self.check_states(np.asarray(q, dtype=float)[None], ctx, stats)[0])
@@ -457,9 +391,8 @@ class CollisionWorld:
         c = np.full(n, CLEARANCE_CAP)
         if self.obstacles:
             # only pairs whose bounding spheres come within the cap; the rest are ≥ cap apart
-            diff = L[:, :, None, :] - self.obs_centres[None, None]
             reach = Lr[:, None] + self.obs_radii[None, :] + CLEARANCE_CAP
-            near = np.einsum("npmk,npmk->npm", diff, diff) < (reach * reach)[None]
+            near = self._sq_dists(L) < (reach * reach)[None] + SQ_SLACK
             near &= ~self._prim_ignored(ctx)[None]
             ns, ps, ms = np.nonzero(near)
             # the obstacles' axis-aligned boxes (tight for long boxes and stems): a pair that far apart

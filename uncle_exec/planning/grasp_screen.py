@@ -193,3 +193,38 @@ def line_poses(T_a: np.ndarray, T_b: np.ndarray, step: float) -> np.ndarray:
     s = np.linspace(0.0, 1.0, n + 1)[:, None]
     out[:, :3, 3] = T_a[:3, 3] + s * (T_b[:3, 3] - T_a[:3, 3])
     return out
+
+
+def screen_sweeps(T_world: np.ndarray, T_bw: np.ndarray, profile, step: float) -> list[tuple[np.ndarray, np.ndarray]]:
+    """For variant grasp poses ``T_world`` (V, 4, 4, world) and the base-from-world pose ``T_bw``: each one's
+    screened base-frame TCP poses (n, 4, 4) — the pre-grasp pose, then its approach line (every ``step`` m),
+    lift and retreat lines (every 2 ``step``), as :func:`line_poses` spaces them — and the cumulative pose
+    counts (4,) of those four parts. ``profile``: a ``PlannerProfile`` (standoff, lift, retreat). All
+    variants at once."""
+    T = np.asarray(T_world, dtype=float)
+    a = T[:, :3, 2]
+    W = {"grasp": T.copy(), "pregrasp": T.copy(), "lift": T.copy()}
+    W["pregrasp"][:, :3, 3] -= profile.standoff * a
+    W["lift"][:, :3, 3] += -profile.lift_back * a + np.array([0.0, 0.0, profile.lift_up])
+    W["retreat"] = W["lift"].copy()
+    W["retreat"][:, :3, 3] -= profile.retreat * a
+    W = {k: T_bw @ v for k, v in W.items()}
+    lines = [_lines(W["pregrasp"], W["grasp"], step), _lines(W["grasp"], W["lift"], 2 * step),
+             _lines(W["lift"], W["retreat"], 2 * step)]
+    return [(np.concatenate([W["pregrasp"][v][None]] + [ln[v] for ln in lines]),
+             np.cumsum([1] + [len(ln[v]) for ln in lines])) for v in range(len(T))]
+
+
+def _lines(Ta: np.ndarray, Tb: np.ndarray, step: float) -> list[np.ndarray]:
+    """:func:`line_poses` for pose pairs ``Ta``, ``Tb`` (V, 4, 4): V arrays (n_v + 1, 4, 4)."""
+    d = np.linalg.norm(Tb[:, :3, 3] - Ta[:, :3, 3], axis=1)
+    n = np.maximum(1, np.ceil(d / step).astype(int))
+    out: list[np.ndarray] = [None] * len(Ta)  # type: ignore[list-item]
+    for m in np.unique(n):
+        vs = np.nonzero(n == m)[0]
+        s = np.linspace(0.0, 1.0, m + 1)[None, :, None]
+        poses = np.repeat(Tb[vs][:, None], m + 1, axis=1)
+        poses[:, :, :3, 3] = Ta[vs][:, None, :3, 3] + s * (Tb[vs][:, None, :3, 3] - Ta[vs][:, None, :3, 3])
+        for k, v in enumerate(vs):
+            out[v] = poses[k]
+    return out

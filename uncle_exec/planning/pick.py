@@ -28,7 +28,7 @@ import numpy as np
 from ..geometry import ObstacleSpec, invert_pose, make_pose
 from ..robot import RobotModel
 from .collision import CheckContext, CheckStats, CollisionWorld, PreparedObstacles
-from .grasp_screen import ROOMY, GraspVariant, GripperScreen, grasp_variants, line_poses
+from .grasp_screen import ROOMY, GraspVariant, GripperScreen, grasp_variants, screen_sweeps
 from .blas import blas_single_threaded
 from .cartesian import cartesian_line
 from .ik import solve_ik
@@ -363,7 +363,7 @@ def _ordered_variants(T_grasp, T_bw, profile: PlannerProfile, screen, world: Col
         if not group:
             continue
         # every variant's poses at once: the pre-grasp pose, then its approach, lift and retreat lines
-        sweeps = _screen_sweeps(np.array([v.T_world for v in group]), T_bw, profile)
+        sweeps = screen_sweeps(np.array([v.T_world for v in group]), T_bw, profile, SCREEN_STEP)
         starts = np.concatenate([[0], np.cumsum([len(sw) for sw, _ in sweeps])])
         lb_all = screen.bounds(np.concatenate([sw for sw, _ in sweeps]), cap)
         pose_min = lb_all.reshape(len(lb_all), -1).min(axis=1, initial=np.inf)  # (n,) nothing within cap: inf
@@ -400,39 +400,6 @@ def _ordered_variants(T_grasp, T_bw, profile: PlannerProfile, screen, world: Col
                     tight.append((-c, i, var))
         for _, _, var in sorted(tight, key=lambda t: (t[0], t[1])):
             yield var
-
-
-def _screen_sweeps(T_world: np.ndarray, T_bw: np.ndarray, profile: PlannerProfile) -> list[tuple[np.ndarray, np.ndarray]]:
-    """For variant grasp poses ``T_world`` (V, 4, 4): each one's screened base-frame TCP poses (n, 4, 4) — the
-    pre-grasp pose, then its approach, lift and retreat lines (:func:`line_poses` spacing) — and the
-    cumulative pose counts (4,) of those four parts. All variants at once (same poses as one by one)."""
-    T = np.asarray(T_world, dtype=float)
-    a = T[:, :3, 2]
-    W = {"grasp": T.copy(), "pregrasp": T.copy(), "lift": T.copy()}
-    W["pregrasp"][:, :3, 3] -= profile.standoff * a
-    W["lift"][:, :3, 3] += -profile.lift_back * a + np.array([0.0, 0.0, profile.lift_up])
-    W["retreat"] = W["lift"].copy()
-    W["retreat"][:, :3, 3] -= profile.retreat * a
-    W = {k: T_bw @ v for k, v in W.items()}
-    lines = [_lines(W["pregrasp"], W["grasp"], SCREEN_STEP), _lines(W["grasp"], W["lift"], 2 * SCREEN_STEP),
-             _lines(W["lift"], W["retreat"], 2 * SCREEN_STEP)]
-    return [(np.concatenate([W["pregrasp"][v][None]] + [ln[v] for ln in lines]),
-             np.cumsum([1] + [len(ln[v]) for ln in lines])) for v in range(len(T))]
-
-
-def _lines(Ta: np.ndarray, Tb: np.ndarray, step: float) -> list[np.ndarray]:
-    """:func:`line_poses` for pose pairs ``Ta``, ``Tb`` (V, 4, 4): V arrays (n_v + 1, 4, 4)."""
-    d = np.linalg.norm(Tb[:, :3, 3] - Ta[:, :3, 3], axis=1)
-    n = np.maximum(1, np.ceil(d / step).astype(int))
-    out: list[np.ndarray] = [None] * len(Ta)  # type: ignore[list-item]
-    for m in np.unique(n):
-        vs = np.nonzero(n == m)[0]
-        s = np.linspace(0.0, 1.0, m + 1)[None, :, None]
-        poses = np.repeat(Tb[vs][:, None], m + 1, axis=1)
-        poses[:, :, :3, 3] = Ta[vs][:, None, :3, 3] + s * (Tb[vs][:, None, :3, 3] - Ta[vs][:, None, :3, 3])
-        for k, v in enumerate(vs):
-            out[v] = poses[k]
-    return out
 
 
 def grasp_rolls(profile: PlannerProfile) -> list[float]:
