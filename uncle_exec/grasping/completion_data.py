@@ -53,9 +53,11 @@ class ViewConfig:
         n_gt: points in the ground-truth surface cloud.
         min_points: a view keeping fewer visible points is redrawn.
         tilt_deg: max tilt of the fruit's axis from vertical [deg].
-        leaf_scale_range: the leaf size ``d`` of the default :class:`LeafModel` is multiplied by a
-            factor drawn from this range (``(1, 1)``: the calibrated leaf as is). Training widens it so
-            that the removed fractions cover 0 … ~90 % smoothly whatever the leaf calibration is.
+        leaf_scale_range: the leaf size ``leaf_d`` is multiplied by a factor drawn from this range
+            (``(1, 1)``: the leaf as is). Training widens it so that the removed fractions cover 0 … ~90 %
+            smoothly whatever the leaf calibration is.
+        leaf_d, leaf_t: the leaf model [m] of the data (the shipped weights were trained with these; the
+            perception stage's calibrated :class:`LeafModel` may move later without changing the data).
     """
 
     distance_range: tuple[float, float] = (0.30, 0.50)
@@ -70,6 +72,8 @@ class ViewConfig:
     min_points: int = 24
     tilt_deg: float = 12.0
     leaf_scale_range: tuple[float, float] = (1.0, 1.0)
+    leaf_d: float = 0.060
+    leaf_t: float = 0.036
 
 
 @dataclass
@@ -163,8 +167,7 @@ def make_pair(rng: np.random.Generator, cfg: ViewConfig, alpha: float | None = N
     from ..perception.occlusion import LeafModel, apply_leaf_occlusion
 
     a = float(rng.uniform(*cfg.alpha_range)) if alpha is None else float(alpha)
-    base = LeafModel()
-    leaf = LeafModel(d=base.d * float(rng.uniform(*cfg.leaf_scale_range)), t_leaf=base.t_leaf, alpha_max=base.alpha_max)
+    leaf = LeafModel(d=cfg.leaf_d * float(rng.uniform(*cfg.leaf_scale_range)), t_leaf=cfg.leaf_t)
     for attempt in range(60):
         if attempt % 6 == 0:  # a fruit hidden from every drawn view is replaced by a new one
             shape = sample_shape(rng)
