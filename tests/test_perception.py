@@ -25,13 +25,6 @@ RED = [0.85, 0.08, 0.08, 1.0]
 GREEN = [0.15, 0.55, 0.15, 1.0]
 
 
-@pytest.fixture()
-def client():
-    c = p.connect(p.DIRECT)
-    yield c
-    p.disconnect(c)
-
-
 def _sphere(c, centre, radius, rgba=RED):
     ico = trimesh.creation.icosphere(subdivisions=4, radius=radius)
     vis = p.createVisualShape(

@@ -15,12 +15,6 @@ from uncle_exec.planning import CheckContext, CollisionWorld, ObstacleError, fru
 from uncle_exec.planning.ik import solve_ik
 from uncle_exec.planning.kinematics import BatchKinematics, SphereModel, displacement_weights
 from uncle_exec.planning.obstacles import DistanceBound, ObstacleSet, coal_shape
-from uncle_exec.robot import RobotModel
-
-
-@pytest.fixture(scope="module")
-def robot() -> RobotModel:
-    return RobotModel.load()
 
 
 # ---------------------------------------------------------------- profiles

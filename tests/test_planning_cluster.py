@@ -15,13 +15,7 @@ from uncle_exec.planning.obstacles import ObstacleSet, coal_shape, rounding_radi
 from uncle_exec.planning.pick import PlanningScene, grasp_poses, grasp_rolls
 from uncle_exec.planning.verify import recheck_plan
 from uncle_exec.planning.world_scene import CentroidGrasp, body_labels, centroid_grasp, fruit_centre
-from uncle_exec.robot import RobotModel
 from uncle_exec.world.fruit import sample_shape
-
-
-@pytest.fixture(scope="module")
-def robot() -> RobotModel:
-    return RobotModel.load()
 
 
 def _coal_distance(spec, q: np.ndarray) -> float:

@@ -23,22 +23,9 @@ from uncle_exec.planning.joint_planner import plan_joint_path
 from uncle_exec.planning.pick import grasp_poses
 from uncle_exec.planning.verify import recheck_plan
 from uncle_exec.planning.world_scene import CentroidGrasp, body_labels, centroid_grasp, fruit_centre, scene_from_world
-from uncle_exec.robot import RobotModel
 
 T_WB = make_pose((0.0, 0.0, 0.75))
 FRUIT_R = 0.02
-
-
-@pytest.fixture(scope="module")
-def robot() -> RobotModel:
-    return RobotModel.load()
-
-
-@pytest.fixture()
-def client():
-    cid = p.connect(p.DIRECT)
-    yield cid
-    p.disconnect(cid)
 
 
 def _sphere_cloud(centre, r, n=300, seed=0):

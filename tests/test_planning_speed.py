@@ -16,14 +16,8 @@ from uncle_exec.planning.grasp_screen import GripperScreen, line_poses
 from uncle_exec.planning.obstacles import GROUPED_PAIRS, ObstacleSet, coal_shape, fruit_obstacles_from_cloud, rounding_radius
 from uncle_exec.planning.pick import PlanningScene, grasp_poses
 from uncle_exec.planning.world_scene import centroid_grasp
-from uncle_exec.robot import RobotModel
 
 T_WB = make_pose((0.0, 0.0, 0.8))
-
-
-@pytest.fixture(scope="module")
-def robot() -> RobotModel:
-    return RobotModel.load()
 
 
 def _rot(rng) -> np.ndarray:

@@ -10,19 +10,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from uncle_exec.geometry import make_pose, transform_points
-from uncle_exec.robot import ARM_JOINTS, FINGER_JOINTS, RobotModel, stock_z1_urdf
-
-
-@pytest.fixture(scope="module")
-def robot() -> RobotModel:
-    return RobotModel.load()
-
-
-@pytest.fixture()
-def client():
-    cid = p.connect(p.DIRECT)
-    yield cid
-    p.disconnect(cid)
+from uncle_exec.robot import ARM_JOINTS, FINGER_JOINTS, stock_z1_urdf
 
 
 def _rot_err(Ra: np.ndarray, Rb: np.ndarray) -> float:
