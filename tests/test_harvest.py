@@ -122,3 +122,19 @@ def test_a_fault_in_one_fruit_is_recorded_and_the_harvest_goes_on(monkeypatch):
     assert set(by_id) == {0, 1}
     assert by_id[1].outcome == "failed" and "simulated physics fault" in by_id[1].reason
     assert by_id[0].outcome in ("success", "failed", "plan_failed")
+
+
+def test_results_are_written_atomically_and_readable(tmp_path):
+    import os
+    import stat
+
+    from uncle_exec.results_io import write_json, write_jsonl
+
+    write_jsonl(tmp_path / "a.jsonl", [{"x": 1}, {"x": np.float64(2.5)}])
+    write_json(tmp_path / "b.json", {"y": np.arange(3)})
+    assert [json.loads(x) for x in (tmp_path / "a.jsonl").read_text().splitlines()] == [{"x": 1}, {"x": 2.5}]
+    assert json.loads((tmp_path / "b.json").read_text()) == {"y": [0, 1, 2]}
+    umask = os.umask(0)
+    os.umask(umask)
+    assert stat.S_IMODE((tmp_path / "a.jsonl").stat().st_mode) == 0o666 & ~umask
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.jsonl", "b.json"]  # no temporary files left
