@@ -6,7 +6,7 @@ import argparse
 import logging
 from pathlib import Path
 
-from .console import emit, err, print_table
+from .console import err, print_json, print_table
 from .errors import UserError
 
 log = logging.getLogger(__name__)
@@ -100,9 +100,8 @@ def cmd_harvest(args: argparse.Namespace) -> int:
     picture = harvest_picture(shots[0], shots[-1], result, out / "harvest.png",
                               f"{name} seed {seed}: {method} + {args.profile}")
     if args.json:
-        emit({"config": result.config, "summary": result.summary, "records": result.records,
-              "files": {"log": out / "harvest.jsonl", "summary": out / "summary.json", "picture": picture}},
-             True, "", [], [])
+        print_json({"config": result.config, "summary": result.summary, "records": result.records,
+                    "files": {"log": out / "harvest.jsonl", "summary": out / "summary.json", "picture": picture}})
         return 0
     cols, rows = records_table(result)
     print_table(f"harvest {name} seed {seed}: {method} + {args.profile}", cols, rows)
