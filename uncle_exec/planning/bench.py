@@ -228,10 +228,13 @@ def run(args) -> int:
     emit(result, args.json, "pick planning", ["profile", "queries", "success", "median ms", "p95 ms", "states/s",
                                               "top failures / notes"], rows)
     if not args.json:
-        srows = [[name, stage, v["median_ms"], v["p95_ms"], v["max_ms"]] for name, st in stages.items()
-                 for stage, v in st.summary()["stages_ms"].items()]
-        emit({}, False, "pick planning per stage (wall ms over every query)", ["profile", "stage", "median", "p95", "max"],
-             srows)
+        srows = []
+        for name, st in stages.items():
+            summ = st.summary()
+            srows += [[name, stage, c["median_ms"], c["p95_ms"], c["max_ms"], v["median_ms"], v["p95_ms"], v["max_ms"]]
+                      for stage, c in summ["stages_cpu_ms"].items() for v in [summ["stages_ms"][stage]]]
+        emit({}, False, "pick planning per stage (ms over every query: CPU, then wall)",
+             ["profile", "stage", "CPU median", "CPU p95", "CPU max", "wall median", "wall p95", "wall max"], srows)
         frows = [[n, f["queries"], f["success_rate"], f["median_ms"], f["p95_ms"], f["max_ms"], f["cpu_median_ms"],
                   f["cpu_p95_ms"], f["transit_cpu_ms"]["median"], f["transit_cpu_ms"]["p95"]]
                  for n, e in result["profiles"].items() for f in [e.get("ompl_fallback")] if f]

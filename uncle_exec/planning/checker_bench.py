@@ -128,30 +128,37 @@ def scene_checks(world, scene, profile, n_states: int, seed: int) -> dict:
             "throughput": throughput(w, random_states(w, 4096, rng), ctxs[0])}
 
 
-STAGES = ("ik", "screening", "transit", "approach", "lift", "retreat", "contacts", "pick", "pick_cpu")
+TIMED = ("setup", "screening", "ik", "transit", "approach", "lift", "retreat", "contacts")
+"""The stages ``plan_pick`` times itself (``PickPlan.timings``, each also as ``<stage>_cpu``)."""
+STAGES = TIMED + ("other", "pick")
 
 
 class StageTimes:
-    """Wall time per planning stage over many queries (ms): ``ik``, ``transit``, ``approach``, ``lift``,
-    ``retreat``, ``contacts`` as the planner records them, ``screening`` what the query spent besides them
-    (grasp-variant screening and approach search, collision-world setup), ``pick`` the whole query."""
+    """Time per planning stage over many queries (ms), wall and CPU: the stages ``plan_pick`` records
+    (:data:`TIMED`: collision-world setup, grasp-variant screening and approach search, IK, the transit, the
+    approach / lift / retreat lines, contact measurement), ``other`` what the query spent besides them, ``pick``
+    the whole query. Timings without a ``screening`` entry (older records) count the remainder as screening."""
 
     def __init__(self):
         self.rows: list[dict[str, float]] = []
+        self.cpu: list[dict[str, float]] = []
         self.methods: list[str | None] = []
 
     def add(self, timings: dict[str, float], wall: float, method: str | None, cpu: float = 0.0) -> None:
         """One query: its ``timings`` [s] (``PickPlan.timings`` / ``PlanFailure.timings``), wall time [s], the
         transit method (None for a failed query) and its CPU time [s]."""
-        row = {k: float(timings.get(k, 0.0)) for k in ("ik", "transit", "approach", "lift", "retreat", "contacts")}
-        row["pick"], row["pick_cpu"] = float(wall), float(cpu)
-        row["screening"] = max(0.0, row["pick"] - sum(row[k] for k in ("ik", "transit", "approach", "lift",
-                                                                          "retreat", "contacts")))
-        self.rows.append(row)
+        rest = "other" if "screening" in timings else "screening"
+        for clock, total, out in (("", wall, self.rows), ("_cpu", cpu, self.cpu)):
+            row = {k: float(timings.get(k + clock, 0.0)) for k in TIMED}
+            row["pick"] = float(total)
+            row[rest] = max(0.0, total - sum(row[k] for k in TIMED))
+            row.setdefault("other", 0.0)
+            out.append(row)
         self.methods.append(method)
 
     def summary(self) -> dict:
-        """{"stages_ms": {stage: {median_ms, p95_ms, max_ms, mean_ms}}, "transit_ms_by_method": …}."""
+        """{"stages_ms": {stage: {median_ms, p95_ms, max_ms, mean_ms}} (wall), "stages_cpu_ms": the same in CPU
+        time, "transit_ms_by_method": …}."""
         def stats(v):
             a = np.asarray(v, dtype=float) * 1000.0
             if len(a) == 0:
@@ -159,7 +166,9 @@ class StageTimes:
             return {"median_ms": float(np.median(a)), "p95_ms": float(np.percentile(a, 95)),
                     "max_ms": float(a.max()), "mean_ms": float(a.mean())}
 
-        out = {"stages_ms": {k: stats([r[k] for r in self.rows]) for k in STAGES}}
+        out = {"stages_ms": {k: stats([r[k] for r in self.rows]) for k in STAGES},
+               "stages_cpu_ms": {k: stats([r[k] for r in self.cpu]) for k in STAGES}}
+        out["stages_ms"]["pick_cpu"] = out["stages_cpu_ms"]["pick"]
         by: dict[str, list[float]] = {}
         for r, m in zip(self.rows, self.methods):
             if m is not None:

@@ -51,6 +51,19 @@ computation, and gives the same answer, on a loaded machine as on an idle one (t
 OMPL's own solve limit is wall-clock, which only shortens it under load)."""
 
 
+def _clocks() -> tuple[float, float]:
+    """(wall, CPU) seconds now: the two clocks a stage's time is kept on."""
+    return time.perf_counter(), _cpu()
+
+
+def _spent(timings: dict[str, float], name: str, since: tuple[float, float]) -> None:
+    """Add the wall and CPU seconds since ``since`` (:func:`_clocks`) to stage ``name`` (``timings[name]``,
+    ``timings[name + "_cpu"]``)."""
+    t, c = _clocks()
+    timings[name] = timings.get(name, 0.0) + t - since[0]
+    timings[name + "_cpu"] = timings.get(name + "_cpu", 0.0) + c - since[1]
+
+
 @dataclass
 class PlanningScene:
     """What the planner plans in.
@@ -102,7 +115,9 @@ class PickPlan:
     Attributes:
         segments: transit, approach, lift, retreat (in that order).
         q_pregrasp, q_grasp, q_lift, q_retreat: (6,) key configurations.
-        timings: seconds per stage (ik, transit, approach, lift, retreat, total).
+        timings: wall seconds per stage (setup: collision worlds, screening: grasp-variant screening and
+            approach search, ik, approach, lift, retreat, contacts, transit, total), each with its CPU
+            seconds under ``<stage>_cpu``.
         checks: collision states checked; narrow: exact coal calls among them.
         method: ``straight`` or the OMPL planner used for the transit.
         attached_radius: radius [m] of the fruit model held at the TCP after the grasp.
@@ -219,7 +234,7 @@ def plan_pick(scene: PlanningScene, target_fruit_id: int, grasp, profile: Planne
     stats = CheckStats()
 
     def fail(stage: str, reason: str, detail: str = "") -> PlanFailure:
-        timings["total"] = time.perf_counter() - t_start
+        timings["total"], timings["total_cpu"] = time.perf_counter() - t_start, _cpu() - c_start
         log.info("plan_pick fruit %s failed at %s: %s %s", target_fruit_id, stage, reason, detail)
         return PlanFailure(stage, reason, detail, timings, stats.states)
 
@@ -239,13 +254,18 @@ def plan_pick(scene: PlanningScene, target_fruit_id: int, grasp, profile: Planne
     soft = profile.compliant.plan_depth + profile.margin + profile.motion_resolution / 2.0 \
         if profile.compliant is not None and profile.models_kind("fruit") else 0.0
     depths = [0.0] + ([soft] if soft > 0.0 else [])
+    def build(d: float, opening) -> tuple:  # a collision world, its time kept as the "setup" stage
+        since = _clocks()
+        try:
+            return _world_for(scene, profile, target_fruit_id, T_grasp[:3, 3], width / 2.0, d, opening)
+        finally:
+            _spent(timings, "setup", since)
+
     try:
         soft_open = profile.compliant.pregrasp_opening if profile.compliant is not None else None
-        worlds = _LazyWorlds(lambda d: _world_for(scene, profile, target_fruit_id, T_grasp[:3, 3], width / 2.0, d,
-                                                  soft_open if d > 0.0 else None), depths)
+        worlds = _LazyWorlds(lambda d: build(d, soft_open if d > 0.0 else None), depths)
         # the hard neighbour models with the fingers of a compliant plan: what its contact is measured on
-        measure = _LazyWorlds(lambda d: _world_for(scene, profile, target_fruit_id, T_grasp[:3, 3], width / 2.0, 0.0,
-                                                   soft_open), [0.0])
+        measure = _LazyWorlds(lambda d: build(0.0, soft_open), [0.0])
         world, target_name = worlds[0]
     except ObstacleError as exc:
         return fail("input", "bad_input", str(exc))
@@ -288,7 +308,7 @@ def plan_pick(scene: PlanningScene, target_fruit_id: int, grasp, profile: Planne
         return fail(stage, reason, f"{detail} ({label}; {len(every)} grasp variants failed: {', '.join(others)}{extra})")
 
     # 3. transit to the pre-grasp: hard neighbours first, compliant ones if that fails
-    t0 = time.perf_counter()
+    t0 = _clocks()
     jp, soft_transit = None, False
     for soft_transit, (w, _) in enumerate(worlds):
         remaining = profile.time_budget - (_cpu() - c_start)
@@ -296,18 +316,18 @@ def plan_pick(scene: PlanningScene, target_fruit_id: int, grasp, profile: Planne
                              profile.range, profile.try_straight_line, profile.seed, stats, profile.via_samples)
         if jp.path is not None or remaining <= 0:
             break
-    timings["transit"] = time.perf_counter() - t0
+    _spent(timings, "transit", t0)
     if jp.path is None:
         return fail("transit", jp.reason or "no_path", jp.detail)
     contacts = segs.pop("_contacts", [])
     detach = segs.pop("_detach", "pull")
     paths = {"transit": jp.path, **segs}
     if used or soft_transit:
-        t0 = time.perf_counter()
+        t0 = _clocks()
         if soft_transit:
             contacts += planned_contacts(measure[0][0], {"transit": jp.path}, ctxs, profile.compliant.stiffness,
                                          target_fruit_id)
-        timings["contacts"] = time.perf_counter() - t0
+        _spent(timings, "contacts", t0)
         over = _over_budget(contacts, profile)
         if over:
             return fail("transit", "over_budget", over)
@@ -317,7 +337,7 @@ def plan_pick(scene: PlanningScene, target_fruit_id: int, grasp, profile: Planne
             return fail(name, "joint_limits", bad)
     pushing = {c.segment for c in contacts}
     scale = profile.compliant.contact_speed if profile.compliant is not None else 1.0
-    timings["total"] = time.perf_counter() - t_start
+    timings["total"], timings["total_cpu"] = time.perf_counter() - t_start, _cpu() - c_start
     return PickPlan(
         segments=[PathSegment(n, paths[n], scale if n in pushing else 1.0) for n in ("transit", "approach", "lift", "retreat")],
         q_pregrasp=q_pre, q_grasp=segs["approach"][-1], q_lift=segs["lift"][-1], q_retreat=segs["retreat"][-1],
@@ -345,6 +365,7 @@ def _search_grasp_side(robot, world, T_grasp, T_bw, q_start, profile, ctxs, held
     fits, or a :class:`PlanFailure` when the budget ran out. In a softened world, ``measure`` is the world of
     the hard models (same fingers): each fitting variant's contact is measured on it and must keep the
     budget; the segments then carry it under ``"_contacts"``."""
+    t0 = _clocks()
     screen = None
     if world.obstacles:
         screen = world.memo.get(("screen", held))
@@ -352,12 +373,19 @@ def _search_grasp_side(robot, world, T_grasp, T_bw, q_start, profile, ctxs, held
             screen = world.memo[("screen", held)] = GripperScreen(world, ignore=held)
     n_before = len(tried)
     out_of_reach: set[tuple] = set()
-    for var in ordered_variants(T_grasp, T_bw, profile, screen, world, screened_out):
+    variants = ordered_variants(T_grasp, T_bw, profile, screen, world, screened_out)
+    while True:
+        var = next(variants, None)  # the screening and ranking of the variants, timed as "screening"
+        _spent(timings, "screening", t0)
+        if var is None:
+            break
+        t0 = _clocks()
         mine = tried[n_before:]
         # the Z1's joint 6 turns about the approach axis itself (the TCP lies on it): a roll moves nothing but
         # joint 6, so a pre-grasp out of reach even ignoring the limits is out of reach for every roll
         axis = tuple(np.round(np.concatenate([var.T_world[:3, 2], var.T_world[:3, 3]]), 4))
         if axis in out_of_reach:
+            t0 = _clocks()
             continue
         if var.tilted and mine and not screened_out and not any(g[1] in COLLISION_REASONS for _, g in mine):
             break  # tilts are for tight spots: an out-of-reach or joint-limited grasp stays one when tilted
@@ -368,13 +396,14 @@ def _search_grasp_side(robot, world, T_grasp, T_bw, q_start, profile, ctxs, held
         if len(got) == 2:  # (q_pre, segments); failures are (stage, reason, detail)
             q_pre, segs = got
             if measure is not None:
-                t0 = time.perf_counter()
+                t0 = _clocks()
                 contacts = planned_contacts(measure, {k: v for k, v in segs.items() if not k.startswith("_")}, ctxs,
                                             profile.compliant.stiffness, target_fruit_id)
-                timings["contacts"] = timings.get("contacts", 0.0) + time.perf_counter() - t0
+                _spent(timings, "contacts", t0)
                 over = _over_budget(contacts, profile)
                 if over:
                     tried.append((var.label(), ("approach", "over_budget", over)))
+                    t0 = _clocks()
                     continue
                 segs["_contacts"] = contacts
             return q_pre, segs, var.T_world
@@ -383,6 +412,7 @@ def _search_grasp_side(robot, world, T_grasp, T_bw, q_start, profile, ctxs, held
             out_of_reach.add(axis)
         if got[1] == "timeout" or _cpu() - c_start > profile.time_budget:
             return PlanFailure(got[0], "timeout", f"budget {profile.time_budget:.2f} s spent")
+        t0 = _clocks()
     return None
 
 
@@ -399,12 +429,12 @@ def _grasp_side(robot, world, poses, q_start, profile, ctx_transit, ctx_approach
     c_start = _cpu()
     ik = profile.ik
     rng = np.random.default_rng(profile.seed)
-    t0 = time.perf_counter()
+    t0 = _clocks()
     res = solve_ik(robot, poses["pregrasp"], q_start, rng, ik.restarts, ik.max_iterations, ik.damping,
                    ik.position_tolerance, ik.rotation_tolerance,
                    is_free=lambda q: world.is_free(q, ctx_transit, stats),
                    extra_seeds=tuple((seed_pool or [])[-2:]) + (robot.q_ready,))
-    timings["ik"] = timings.get("ik", 0.0) + time.perf_counter() - t0
+    _spent(timings, "ik", t0)
     if res.ok and seed_pool is not None:
         seed_pool.append(res.q)
     if not res.ok:
@@ -442,13 +472,13 @@ def _grasp_side(robot, world, poses, q_start, profile, ctx_transit, ctx_approach
 def _line(robot, world, q_from, T_a, T_b, waypoints, name, ctx, profile, stats, timings, diagnose):
     """One straight (or, with ``waypoints``, detach-motion) segment from ``q_from``: ``(path,)`` or
     ``(stage, reason, detail)``."""
-    t0 = time.perf_counter()
+    t0 = _clocks()
     if waypoints is None:
         path, why = cartesian_line(robot, q_from, T_a, T_b, profile.cartesian_step)
     else:
         path, why = waypoint_path(robot, q_from, waypoints)
     ok = path is not None and world.check_path(path, ctx, stats)
-    timings[name] = timings.get(name, 0.0) + time.perf_counter() - t0
+    _spent(timings, name, t0)
     if path is None:
         return (name, "unreachable", why)
     if not ok and not diagnose:
