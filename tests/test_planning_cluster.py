@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.spatial import ConvexHull
 
-from uncle_exec.geometry import invert_pose, make_pose, transform_points
+from uncle_exec.geometry import ObstacleSpec, invert_pose, make_pose, transform_points
 from uncle_exec.planning import CollisionWorld, PlanFailure, fruit_obstacles_from_cloud, load_profile, plan_pick
 from uncle_exec.planning.grasp_screen import GripperScreen, grasp_variants, line_poses
 from uncle_exec.planning.obstacles import ObstacleSet, coal_shape, rounding_radius
@@ -120,6 +120,62 @@ def test_gripper_screen_matches_brute_force_coal(robot):
     # below the margin somewhere ⇒ the full checker agrees that some pose is blocked
     capped, _, _ = screen.clearance(poses, cap=0.01)
     assert capped == pytest.approx(min(brute, 0.01), abs=1e-9)
+
+
+def _plain_scan(screen, poses, cap, stop_below):
+    """The gripper clearance as a plain scan: dense bounds (numpy, part bounding spheres vs every obstacle's
+    distance bound), coal on every triple below cap in the order of its bound, stopping below stop_below."""
+    w = screen.world
+    Cp = np.einsum("nij,pj->npi", poses[:, :3, :3], screen.part_c) + poses[:, None, :3, 3]
+    lb = np.stack([w.obs_set.all_bounds(Cp[:, p]) for p in range(len(screen.parts))], axis=1) \
+        - screen.part_r[None, :, None]
+    ks, ps, ms = np.nonzero(lb < cap)
+    lbs = lb[ks, ps, ms]
+    best, near, at, exact = cap, None, -1, []
+    for i in np.argsort(lbs, kind="stable"):
+        geom, T_tp = screen.parts[ps[i]]
+        T = poses[ks[i]] @ T_tp
+        ob = w.obstacles[ms[i]]
+        d = coal.distance(geom, coal.Transform3s(T[:3, :3], T[:3, 3]), ob.shape, ob.transform, coal.DistanceRequest(),
+                          coal.DistanceResult()) - rounding_radius(ob.spec)
+        exact.append((ks[i], ps[i], ms[i], d))
+        if d < best and best >= stop_below:
+            best, near, at = float(d), ob.spec.name, int(ks[i])
+    return (best, near, at), exact
+
+
+def test_gripper_screen_answers_as_the_plain_scan(robot):
+    """The compiled triples, the covering-sphere bounds and the reordered exact search give the plain scan's
+    answer (distance, obstacle, pose) with and without an early stop, and every bound stays below coal's distance."""
+    T_wb = make_pose((0.0, 0.0, 0.75))
+    rng = np.random.default_rng(5)
+    centre = np.array([0.45, 0.0, 0.95])
+    specs = [fruit_obstacles_from_cloud(transform_points(make_pose(centre + off), sample_shape(rng).surface_points(
+        300, rng)), k + 1, "hull", 0.002) for k, off in enumerate([(0.0, 0.04, 0.0), (0.0, -0.045, -0.01),
+                                                                    (0.03, 0.0, -0.04), (-0.02, 0.03, 0.03)])]
+    specs.append(ObstacleSpec("post", "static", "box", np.array([0.01, 0.01, 0.2]), make_pose(centre + [0.0, 0.07, 0.0])))
+    world = CollisionWorld(robot, specs, T_wb, 0.0015, 0.002, finger_width=0.04)
+    screen = GripperScreen(world)
+    checked = 0
+    for dz in (0.0, 0.012, -0.015):
+        g = centroid_grasp(centre + [0.0, 0.0, dz], T_wb, 0.03).pose
+        W = {k: invert_pose(T_wb) @ v for k, v in grasp_poses(g, load_profile("fruit_aware")).items()}
+        poses = line_poses(W["pregrasp"], W["grasp"], 0.005)
+        for cap in (0.01, 0.05):
+            ref, exact = _plain_scan(screen, poses, cap, -np.inf)
+            assert screen.clearance(poses, cap) == (pytest.approx(ref[0], abs=0.0), ref[1], ref[2])
+            t = screen.tighten(poses, screen.triples(poses, cap))
+            d = {(k, p, m): v for k, p, m, v in exact}
+            for k, p, m, lo, hi in zip(t.ks, t.ps, t.ms, t.lbs, t.tight):
+                assert lo <= hi <= d[(k, p, m)] + 1e-12
+            kept = set(zip(t.ks.tolist(), t.ps.tolist(), t.ms.tolist()))
+            assert kept <= set(d)  # those left out by the spheres and boxes are beyond cap
+            assert all(v >= cap for key, v in d.items() if key not in kept)
+            for stop in (ref[0] + 0.001, ref[0] + 0.004):
+                got = screen.clearance(poses, cap, stop, triples=t)
+                assert got == _plain_scan(screen, poses, cap, stop)[0]
+                checked += got[0] < stop
+    assert checked >= 3  # the early stop was exercised
 
 
 # ---------------------------------------------------------------- clustered scenes, planned and re-checked

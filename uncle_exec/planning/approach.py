@@ -129,7 +129,7 @@ def _prescreen(group, T_bw, profile, screen, cap: float, keep: int):
     key[:, 3, :3, 3] -= profile.lift_back * a
     key[:, 3, 2, 3] += np.array([getattr(v, "lift_up", profile.lift_up) for v in group])
     key = T_bw @ key.reshape(-1, 4, 4)
-    lb = screen.bounds(key, cap).reshape(len(group), -1).min(axis=1)
+    lb = screen.triples(key, cap).pose_min(len(key)).reshape(len(group), -1).min(axis=1)
     order = np.argsort(-np.minimum(lb, cap), kind="stable")[:keep]
     return [group[i] for i in sorted(order)]
 
@@ -140,11 +140,12 @@ def _screen_group(group, T_bw, profile, screen, world, cap: float, screened_out:
     sweeps = screen_sweeps(np.array([v.T_world for v in group]), T_bw, profile, SCREEN_STEP,
                            np.array([getattr(v, "lift_up", profile.lift_up) for v in group]))
     starts = np.concatenate([[0], np.cumsum([len(sw) for sw, _ in sweeps])])
-    lb_all = screen.bounds(np.concatenate([sw for sw, _ in sweeps]), cap)
-    pose_min = lb_all.reshape(len(lb_all), -1).min(axis=1, initial=np.inf)  # (n,) nothing within cap: inf
+    every = np.concatenate([sw for sw, _ in sweeps])
+    tri_all = screen.tighten(every, screen.triples(every, cap))
+    pose_min = tri_all.pose_min(int(starts[-1]))  # (n,) nothing within cap: inf
     passed = []
     for i, (var, (poses, ends)) in enumerate(zip(group, sweeps)):
-        lb = lb_all[starts[i]:starts[i + 1]]
+        tri = tri_all.poses(int(starts[i]), int(starts[i + 1]))
         pm = pose_min[starts[i]:starts[i + 1]]
         # the pre-grasp pose alone first (its own failure reason), then the three lines
         c = cap
@@ -152,7 +153,9 @@ def _screen_group(group, T_bw, profile, screen, world, cap: float, screened_out:
         for sl in (slice(0, 1), slice(1, None)):
             if pm[sl].min() >= cap:  # no part within cap of any obstacle: the clearance is the cap
                 continue
-            ci, near, at = screen.clearance(poses[sl], cap, world.margin, part_lb=lb[sl])
+            a = sl.start
+            ci, near, at = screen.clearance(poses[sl], cap, world.margin,
+                                            triples=tri.poses(a, a + len(poses[sl])))
             if ci < world.margin:
                 if sl.start == 0:
                     stage, reason, where = "pregrasp", "goal_in_collision", "pre-grasp pose"
@@ -160,7 +163,8 @@ def _screen_group(group, T_bw, profile, screen, world, cap: float, screened_out:
                     k = int(np.searchsorted(ends[1:] - 1, at, side="right"))
                     for j in range(k):
                         sj = slice(int(ends[j]), int(ends[j + 1]))
-                        cj, nj, _ = screen.clearance(poses[sj], cap, world.margin, part_lb=lb[sj])
+                        cj, nj, _ = screen.clearance(poses[sj], cap, world.margin,
+                                                     triples=tri.poses(sj.start, sj.stop))
                         if cj < world.margin:
                             k, near = j, nj
                             break

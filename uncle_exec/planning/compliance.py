@@ -124,6 +124,10 @@ def planned_contacts(world, segments: dict[str, np.ndarray], contexts: dict, sti
     Returns:
         One :class:`PlannedContact` per (segment, neighbour) that the robot or the held fruit enters, with the
         deepest penetration over the densified segment (states spaced by the world's motion resolution).
+
+    Coal measures only the states where the part's covering spheres (or the held fruit's sphere) come within the
+    neighbour's distance lower bound: a part outside every bound does not enter the model, so it cannot deepen
+    the push.
     """
     import coal
 
@@ -135,12 +139,14 @@ def planned_contacts(world, segments: dict[str, np.ndarray], contexts: dict, sti
     req = coal.DistanceRequest()
     req.enable_signed_distance = True
     prims = [g for g in range(len(geo.names)) if geo.joint[g] > 0]
+    cover = geo.all_spheres
     for name, path in segments.items():
         ctx = contexts[name]
         ignored = set(ctx.ignore_all_links)
         Q = world.densify(path, ctx)
         frames = world.kin.joint_frames(Q)
         Cg = geo.prim_bounds.world_centres(frames)  # (n, G, 3)
+        Cs = cover.world_centres(frames)  # (n, S, 3) every covering sphere
         tcp = world.tcp_poses(frames) if ctx.attached_radius else None
         for m in fruit:
             ob = world.obstacles[m]
@@ -153,7 +159,16 @@ def planned_contacts(world, segments: dict[str, np.ndarray], contexts: dict, sti
                 near = np.linalg.norm(Cg[:, g] - centre, axis=1) < rad + geo.prim_bounds.radius[g]
                 if geo.is_finger[g] and ob.spec.name in ctx.ignore:
                     continue
-                for k in np.nonzero(near)[0]:
+                ks = np.nonzero(near)[0]
+                if len(ks) == 0:
+                    continue
+                own = np.nonzero(cover.geom == g)[0]
+                if len(own):
+                    pts = Cs[ks][:, own].reshape(-1, 3)
+                    lb = (world.obs_set.pair_bounds(pts, np.full(len(pts), m)).reshape(len(ks), len(own))
+                          - cover.radius[own][None]).min(axis=1)
+                    ks = ks[lb < 0.0]
+                for k in ks:
                     T = frames[k, geo.joint[g]] @ geo.placements[g]
                     d = coal.distance(world.robot.geom_model.geometryObjects[g].geometry,
                                       coal.Transform3s(T[:3, :3], T[:3, 3]), ob.shape, ob.transform, req,
@@ -163,7 +178,11 @@ def planned_contacts(world, segments: dict[str, np.ndarray], contexts: dict, sti
             if tcp is not None:
                 sph = coal.Sphere(float(ctx.attached_radius))
                 near = np.linalg.norm(tcp[:, :3, 3] - centre, axis=1) < rad + ctx.attached_radius
-                for k in np.nonzero(near)[0]:
+                ks = np.nonzero(near)[0]
+                if len(ks):
+                    lb = world.obs_set.pair_bounds(tcp[ks, :3, 3], np.full(len(ks), m)) - ctx.attached_radius
+                    ks = ks[lb < 0.0]
+                for k in ks:
                     d = coal.distance(sph, coal.Transform3s(np.eye(3), tcp[k, :3, 3]), ob.shape, ob.transform, req,
                                       coal.DistanceResult()) - r_round
                     if -d > worst:

@@ -150,7 +150,8 @@ def certify_path(path, skip_first, w, margin, eff, self_margin, resolution, coar
 def warm_up() -> None:
     """Load (or, on a new machine, compile once) every kernel, so that no timed call pays for it."""
     from . import fast_kinematics as fk
-    from .sphere_checker import aabb_gaps, clearances, obstacle_clusters, pair_bounds, screen_states
+    from .sphere_checker import (aabb_gaps, clearances, obstacle_clusters, pair_bounds, posed_part_triples,
+                                 posed_sphere_bounds, screen_states)
 
     P = np.tile(np.eye(4), (6, 1, 1))
     ax = np.zeros(6, dtype=np.int64)
@@ -168,5 +169,7 @@ def warm_up() -> None:
     clearances(Q, rob, obs, -1.0, ign, 0.05, 0.01)
     pair_bounds(f3, i1, *obs[:4], obs[4], obs[6], obs[7])
     aabb_gaps(f3, i1, f3, f3)
+    posed_sphere_bounds(np.eye(4)[None], i1, i1, i1, i1, i1, f3, f1, *obs[:4], obs[4], obs[6], obs[7])
+    posed_part_triples(np.eye(4)[None], f3, f1, i1, 0.01, *obs[:10])
     certify_path(np.zeros((2, 6)), True, np.ones(6), 0.002, 0.003, 0.002, 0.002, 0.032, rob, obs, -1.0, ign, 0.05,
                  0.01, 8)

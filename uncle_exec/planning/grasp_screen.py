@@ -83,6 +83,33 @@ def grasp_variants(T_world_grasp: np.ndarray, rolls: list[float], tilts: list[fl
     return out
 
 
+class Triples:
+    """Sparse (pose, part, obstacle) lower bounds of :meth:`GripperScreen.triples`: ``ks``, ``ps``, ``ms`` (T,)
+    indices in (pose, part, obstacle) order, ``lbs`` (T,) the bounds [m] (bounding spheres), ``tight`` (T,) the
+    same raised to the parts' covering spheres' bounds (None until :meth:`GripperScreen.tighten`)."""
+
+    def __init__(self, ks: np.ndarray, ps: np.ndarray, ms: np.ndarray, lbs: np.ndarray,
+                 tight: np.ndarray | None = None):
+        self.ks, self.ps, self.ms, self.lbs, self.tight = ks, ps, ms, lbs, tight
+
+    @staticmethod
+    def empty() -> Triples:
+        z = np.zeros(0, dtype=np.int64)
+        return Triples(z, z, z, np.zeros(0))
+
+    def poses(self, a: int, b: int) -> Triples:
+        """The triples of poses a … b − 1, renumbered from 0."""
+        i, j = np.searchsorted(self.ks, [a, b])
+        return Triples(self.ks[i:j] - a, self.ps[i:j], self.ms[i:j], self.lbs[i:j],
+                       None if self.tight is None else self.tight[i:j])
+
+    def pose_min(self, n: int) -> np.ndarray:
+        """(n,) the smallest bound of each pose (inf where it has none)."""
+        out = np.full(n, np.inf)
+        np.minimum.at(out, self.ks, self.lbs)
+        return out
+
+
 class GripperScreen:
     """Exact distance from the swept wrist + gripper to the modelled obstacles (base frame).
 
@@ -110,79 +137,132 @@ class GripperScreen:
             sph_part.append(np.full(int(sel.sum()), len(self.parts)))
             self.parts.append((go.geometry, T_tcp_j6 @ geo.placements[gi]))
         self.sph_c, self.sph_r, self.sph_part = np.concatenate(sph_c), np.concatenate(sph_r), np.concatenate(sph_part)
+        # each part's run of covering spheres (they come grouped by part), for the compiled per-triple bounds
+        self._sph_first = np.ascontiguousarray(np.searchsorted(self.sph_part, np.arange(len(self.parts))), dtype=np.int64)
+        self._sph_count = np.ascontiguousarray(np.bincount(self.sph_part, minlength=len(self.parts)), dtype=np.int64)
+        self._sph_c = np.ascontiguousarray(self.sph_c, dtype=float)
+        self._sph_r = np.ascontiguousarray(self.sph_r, dtype=float)
         # one bounding sphere per part (TCP frame) from its covering spheres
         self.part_c = np.array([self.sph_c[self.sph_part == k].mean(axis=0) for k in range(len(self.parts))])
         self.part_r = np.array([(np.linalg.norm(self.sph_c[self.sph_part == k] - self.part_c[k], axis=1)
                                  + self.sph_r[self.sph_part == k]).max() for k in range(len(self.parts))])
+        self._part_c = np.ascontiguousarray(self.part_c, dtype=float)
+        self._part_r = np.ascontiguousarray(self.part_r, dtype=float)
         self.active = np.array([o.spec.name not in ignore for o in world.obstacles], dtype=bool)
         self.rounding = np.array([rounding_radius(o.spec) for o in world.obstacles])
         self.req = coal.DistanceRequest()
 
-    def bounds(self, poses: np.ndarray, cap: float) -> np.ndarray:
-        """(n, P, M) lower bounds [m] of the distance from each gripper part at TCP poses ``poses`` (n, 4, 4)
-        to each obstacle (inf where it is at least ``cap`` or the obstacle is ignored).
+    def triples(self, poses: np.ndarray, cap: float) -> Triples:
+        """The (pose, part, obstacle) triples of TCP poses ``poses`` (n, 4, 4) whose lower bound [m] of the
+        distance from the gripper part to the obstacle comes below ``cap`` (ignored obstacles left out).
 
-        Each part's bounding sphere against the obstacles' bounding spheres, then against their distance
-        lower bounds; vectorised over every pose at once."""
-        n, P, M = len(poses), len(self.parts), len(self.world.obstacles)
+        Obstacles that can come near the sweep at all first (one sphere around every pose's gripper), then each
+        part's bounding sphere against their bounding spheres, boxes and distance lower bounds (compiled:
+        :func:`~.sphere_checker.posed_part_triples`)."""
         w = self.world
-        out = np.full((n, P, M), np.inf)
-        if M == 0 or not self.active.any():
-            return out
-        # 0. obstacles that can come near the sweep at all (one sphere around every pose's gripper)
+        if len(w.obstacles) == 0 or not self.active.any() or len(poses) == 0:
+            return Triples.empty()
         P_tcp = poses[:, :3, 3]
         mid = P_tcp.mean(axis=0)
         swept_r = float(np.linalg.norm(P_tcp - mid, axis=1).max()) + float((np.linalg.norm(self.part_c, axis=1)
                                                                             + self.part_r).max())
         cols = np.nonzero(self.active & (np.linalg.norm(w.obs_centres - mid, axis=1) - w.obs_radii < swept_r + cap))[0]
         if len(cols) == 0:
-            return out
-        Cp = np.einsum("nij,pj->npi", poses[:, :3, :3], self.part_c) + poses[:, None, :3, 3]  # (n, P, 3)
-        # bounding-sphere gaps below cap: squared distances by one matrix product (a hair wide)
-        Oc, Or = w.obs_centres[cols], w.obs_radii[cols]
-        flat = Cp.reshape(-1, 3)
-        d2 = (np.einsum("ki,ki->k", flat, flat)[:, None] + np.einsum("mi,mi->m", Oc, Oc)[None]
-              - 2.0 * (flat @ Oc.T)).reshape(n, P, len(cols))
-        lim = Or[None, None] + self.part_r[None, :, None] + cap
-        ks, ps, mc = np.nonzero(d2 < lim * lim + 1e-9)
-        ms = cols[mc]
-        # the obstacle's axis-aligned box rules out most pairs with long boxes and stems. A pair kept here
-        # but beyond cap can only measure ≥ cap in :meth:`clearance`, which then ignores it.
-        sel = w.obs_set.aabb_gaps(Cp[ks, ps], ms) - self.part_r[ps] < cap
-        ks, ps, ms = ks[sel], ps[sel], ms[sel]
-        if len(ks):
-            lb = w.obs_set.pair_bounds(Cp[ks, ps], ms) - self.part_r[ps]
-            keep = lb < cap
-            out[ks[keep], ps[keep], ms[keep]] = lb[keep]
+            return Triples.empty()
+        from .sphere_checker import posed_part_triples
+
+        o = w.obs_set
+        return Triples(*posed_part_triples(np.ascontiguousarray(poses, dtype=float), self._part_c, self._part_r,
+                                           cols.astype(np.int64), float(cap), o._code64, o.R, o.t, o.centre, o.size,
+                                           o.radius, o.normals, o.offsets, o.lo, o.hi))
+
+    def bounds(self, poses: np.ndarray, cap: float) -> np.ndarray:
+        """(n, P, M) lower bounds [m] of the distance from each gripper part at TCP poses ``poses`` (n, 4, 4)
+        to each obstacle (inf where it is at least ``cap`` or the obstacle is ignored): :meth:`triples`, dense."""
+        out = np.full((len(poses), len(self.parts), len(self.world.obstacles)), np.inf)
+        t = self.triples(poses, cap)
+        out[t.ks, t.ps, t.ms] = t.lbs
         return out
 
     def clearance(self, poses: np.ndarray, cap: float, stop_below: float = -np.inf,
-                  part_lb: np.ndarray | None = None) -> tuple[float, str | None, int]:
+                  part_lb: np.ndarray | None = None, triples: Triples | None = None) -> tuple[float, str | None, int]:
         """Smallest distance [m] (negative = penetration) of the gripper at TCP poses ``poses`` (n, 4, 4)
         to the obstacles, or ``cap`` when it is at least that; the nearest obstacle's name and the pose
         index (None and −1 at ``cap``). Returns early once below ``stop_below``.
 
-        :meth:`bounds` (or the given ``part_lb`` of these poses) decides which (pose, part, obstacle)
-        triples can come within ``cap``; coal measures those exactly, the likeliest first."""
-        coal = self._coal
-        if part_lb is None:
-            part_lb = self.bounds(poses, cap)
-        ks, ps, ms = np.nonzero(part_lb < cap)
-        best, near, at = cap, None, -1
-        lbs = part_lb[ks, ps, ms]
-        for i in np.argsort(lbs, kind="stable"):
-            if lbs[i] >= best:
+        :meth:`triples` (or the given ``triples`` or dense ``part_lb`` of these poses) decides which (pose,
+        part, obstacle) triples can come within ``cap``; coal measures those exactly. The answer is that of a
+        scan of the triples by their bound, smallest first, stopping at the first below ``stop_below``. It is
+        found with fewer exact calls: each triple's bound is raised to its part's covering spheres' bound
+        (:func:`~.sphere_checker.posed_sphere_bounds`), the triples are measured by that bound, smallest first,
+        and one whose bound keeps at least the smallest distance found so far is skipped (it cannot change the
+        answer); only when some triple comes below ``stop_below`` is the first of them in the scan's order
+        looked up (among the triples whose bound allows it, measured ones from a cache)."""
+        if triples is None:
+            if part_lb is None:
+                triples = self.triples(poses, cap)
+            else:
+                ks, ps, ms = np.nonzero(part_lb < cap)
+                triples = Triples(ks, ps, ms, part_lb[ks, ps, ms])
+        ks, ps, ms, lbs = triples.ks, triples.ps, triples.ms, triples.lbs
+        if len(lbs) == 0 or lbs.min() >= cap:
+            return cap, None, -1
+        bnd = (triples.tight if triples.tight is not None else self.tighten(poses, triples).tight)
+        measured: dict[int, float] = {}
+
+        def exact(i: int) -> float:
+            if i not in measured:
+                geom, T_tp = self.parts[ps[i]]
+                T = poses[ks[i]] @ T_tp
+                ob = self.world.obstacles[ms[i]]
+                measured[i] = self._coal.distance(geom, self._coal.Transform3s(T[:3, :3], T[:3, 3]), ob.shape,
+                                                  ob.transform, self.req, self._coal.DistanceResult()) \
+                    - self.rounding[ms[i]]
+            return measured[i]
+
+        best, arg = cap, -1
+        cand = np.nonzero(bnd < cap)[0]
+        cand = cand[np.argsort(bnd[cand], kind="stable")]
+        for i, b in zip(cand.tolist(), bnd[cand].tolist()):
+            if b >= best:
                 break  # sorted: no later triple can come closer
-            geom, T_tp = self.parts[ps[i]]
-            T = poses[ks[i]] @ T_tp
-            ob = self.world.obstacles[ms[i]]
-            d = coal.distance(geom, coal.Transform3s(T[:3, :3], T[:3, 3]), ob.shape, ob.transform, self.req,
-                              coal.DistanceResult()) - self.rounding[ms[i]]
+            d = exact(i)
             if d < best:
-                best, near, at = float(d), ob.spec.name, int(ks[i])
+                best, arg = float(d), i
                 if best < stop_below:
                     break
-        return best, near, at
+        if best < stop_below:  # the first triple below stop_below in the order of the plain scan
+            cand = np.nonzero(bnd < stop_below)[0]
+            for i in cand[np.argsort(lbs[cand], kind="stable")].tolist():
+                if exact(i) < stop_below:
+                    best, arg = float(measured[i]), i
+                    break
+        elif arg >= 0:  # equal distances (deep contact): the plain scan keeps the first in its order
+            for i in np.nonzero(bnd == best)[0].tolist():
+                exact(i)
+            ties = [i for i, d in measured.items() if d == best]
+            if len(ties) > 1:
+                rank = np.empty(len(lbs), dtype=np.int64)
+                rank[np.argsort(lbs, kind="stable")] = np.arange(len(lbs))
+                arg = min(ties, key=lambda i: rank[i])
+        if arg < 0:
+            return cap, None, -1
+        return best, self.world.obstacles[ms[arg]].spec.name, int(ks[arg])
+
+    def tighten(self, poses: np.ndarray, triples: Triples) -> Triples:
+        """``triples`` of ``poses`` (n, 4, 4) with ``tight`` set: each bound raised to the smallest over the part's
+        covering spheres of the obstacle's distance bound minus the sphere's radius
+        (:func:`~.sphere_checker.posed_sphere_bounds`; m). Returns the same object."""
+        from .sphere_checker import posed_sphere_bounds
+
+        o = self.world.obs_set
+        t = triples
+        sph = posed_sphere_bounds(np.ascontiguousarray(poses, dtype=float), t.ks.astype(np.int64),
+                                  t.ps.astype(np.int64), t.ms.astype(np.int64), self._sph_first, self._sph_count,
+                                  self._sph_c, self._sph_r, o._code64, o.R, o.t, o.centre, o.size, o.normals,
+                                  o.offsets)
+        t.tight = np.maximum(t.lbs, sph)
+        return t
 
 
 def line_poses(T_a: np.ndarray, T_b: np.ndarray, step: float) -> np.ndarray:

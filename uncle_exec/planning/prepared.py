@@ -41,12 +41,15 @@ class PreparedObstacles:
         specs: obstacle specs in the *world* frame.
         T_world_base: (4, 4) robot base pose in the world.
         skip_invalid: leave malformed specs out instead of raising.
+        shared: obstacles already prepared for this base pose, by ``id(spec)`` (another prepared set of the same
+            scene): their base-frame data and coal shapes are reused, and the new ones are added to it.
 
     Raises:
         ObstacleError: a malformed spec (unless ``skip_invalid``).
     """
 
-    def __init__(self, specs: list[ObstacleSpec], T_world_base: np.ndarray, skip_invalid: bool = False):
+    def __init__(self, specs: list[ObstacleSpec], T_world_base: np.ndarray, skip_invalid: bool = False,
+                 shared: dict[int, _Obstacle] | None = None):
         self.T_world_base = np.array(T_world_base, dtype=float)
         T_base_world = np.linalg.inv(self.T_world_base)
         self.specs = []
@@ -58,7 +61,14 @@ class PreparedObstacles:
                     raise
                 continue  # left out: a world that models it builds afresh and reports it
             self.specs.append(spec)
-        self.obstacles = [_Obstacle(s, T_base_world @ np.asarray(s.pose, dtype=float)) for s in self.specs]
+        self.obstacles = []
+        for s in self.specs:
+            ob = None if shared is None else shared.get(id(s))
+            if ob is None or ob.spec is not s:
+                ob = _Obstacle(s, T_base_world @ np.asarray(s.pose, dtype=float))
+                if shared is not None:
+                    shared[id(s)] = ob
+            self.obstacles.append(ob)
         self.index = {id(s): i for i, s in enumerate(self.specs)}
         self.obs_set = ObstacleSet(self.specs, np.array([o.T_base_obs for o in self.obstacles]).reshape(-1, 4, 4))
         self.rounding = np.array([rounding_radius(s) for s in self.specs])

@@ -89,6 +89,70 @@ def aabb_gaps(points, idx, lo, hi):
     return out
 
 
+@njit(cache=True)
+def posed_part_triples(poses, part_c, part_r, cols, cap, code, R, t, centre, size, radius, normals, offsets, lo, hi):
+    """The (pose, part, obstacle) triples whose lower bound comes below ``cap`` [m], for parts with bounding
+    spheres ``part_c`` (P, 3) (posed frame), ``part_r`` (P,) at ``poses`` (n, 4, 4) and the obstacles ``cols``
+    (ascending; arrays of an :class:`~.obstacles.ObstacleSet`): each part's bounding sphere against the
+    obstacle's bounding sphere (a hair wide), box and distance bound. Returns ks, ps, ms (T,) int64 in
+    (pose, part, obstacle) order and their bounds lbs (T,) (the obstacle's bound minus the part's radius)."""
+    n, P = poses.shape[0], part_c.shape[0]
+    cap_n = max(16, n * P)
+    ks = np.empty(cap_n, dtype=np.int64)
+    ps = np.empty(cap_n, dtype=np.int64)
+    ms = np.empty(cap_n, dtype=np.int64)
+    lbs = np.empty(cap_n)
+    count = 0
+    for k in range(n):
+        T = poses[k]
+        for p in range(P):
+            x = T[0, 0] * part_c[p, 0] + T[0, 1] * part_c[p, 1] + T[0, 2] * part_c[p, 2] + T[0, 3]
+            y = T[1, 0] * part_c[p, 0] + T[1, 1] * part_c[p, 1] + T[1, 2] * part_c[p, 2] + T[1, 3]
+            z = T[2, 0] * part_c[p, 0] + T[2, 1] * part_c[p, 1] + T[2, 2] * part_c[p, 2] + T[2, 3]
+            rp = part_r[p]
+            for i in range(cols.shape[0]):
+                m = cols[i]
+                lim = radius[m] + rp + cap
+                dx, dy, dz = x - centre[m, 0], y - centre[m, 1], z - centre[m, 2]
+                if dx * dx + dy * dy + dz * dz >= lim * lim + 1e-9:
+                    continue
+                if _aabb_gap(x, y, z, m, lo, hi) - rp >= cap:
+                    continue
+                v = _bound(x, y, z, m, code, R, t, centre, size, normals, offsets) - rp
+                if v >= cap:
+                    continue
+                if count == ks.shape[0]:
+                    ks2, ps2, ms2, lb2 = (np.empty(2 * count, dtype=np.int64), np.empty(2 * count, dtype=np.int64),
+                                          np.empty(2 * count, dtype=np.int64), np.empty(2 * count))
+                    ks2[:count], ps2[:count], ms2[:count], lb2[:count] = ks[:count], ps[:count], ms[:count], lbs[:count]
+                    ks, ps, ms, lbs = ks2, ps2, ms2, lb2
+                ks[count], ps[count], ms[count], lbs[count] = k, p, m, v
+                count += 1
+    return ks[:count].copy(), ps[:count].copy(), ms[:count].copy(), lbs[:count].copy()
+
+
+@njit(cache=True)
+def posed_sphere_bounds(poses, ks, ps, ms, first, count, sc, sr, code, R, t, centre, size, normals, offsets):
+    """(T,) lower bounds [m] of the distance from part ``ps[i]`` at pose ``poses[ks[i]]`` (n, 4, 4) to obstacle
+    ``ms[i]``: the smallest over the part's covering spheres (rows ``first[p]`` … ``+ count[p]`` of ``sc``
+    (S, 3) centres in the posed frame, ``sr`` (S,) radii) of the obstacle's distance bound minus the radius
+    (obstacle arrays of an :class:`~.obstacles.ObstacleSet`)."""
+    out = np.empty(ks.shape[0])
+    for i in range(ks.shape[0]):
+        T = poses[ks[i]]
+        m, p = ms[i], ps[i]
+        best = np.inf
+        for j in range(first[p], first[p] + count[p]):
+            x = T[0, 0] * sc[j, 0] + T[0, 1] * sc[j, 1] + T[0, 2] * sc[j, 2] + T[0, 3]
+            y = T[1, 0] * sc[j, 0] + T[1, 1] * sc[j, 1] + T[1, 2] * sc[j, 2] + T[1, 3]
+            z = T[2, 0] * sc[j, 0] + T[2, 1] * sc[j, 1] + T[2, 2] * sc[j, 2] + T[2, 3]
+            v = _bound(x, y, z, m, code, R, t, centre, size, normals, offsets) - sr[j]
+            if v < best:
+                best = v
+        out[i] = best
+    return out
+
+
 @njit(cache=True, inline="always")
 def _place(F, j, c, out, k):
     """out[k] = frame j of ``F`` applied to the local point ``c`` (3,)."""

@@ -94,7 +94,9 @@ def _world_for(scene, profile: PlannerProfile, target_fruit_id: int | None,
         base = list(scene.obstacles) if soft_depth <= 0.0 else \
             [cache["soft"].get((id(s), round(float(soft_depth), 9)), s) for s in scene.obstacles] + \
             [s for s in scene.obstacles if s.kind == "fruit"]  # the hard models too: each is some query's target
-        cache[pkey] = PreparedObstacles(base, scene.T_world_base, skip_invalid=True)
+        # one coal shape per spec and scene: the hard fruit models of the softened set are the hard set's
+        cache[pkey] = PreparedObstacles(base, scene.T_world_base, skip_invalid=True,
+                                        shared=cache.setdefault("obstacles", {}))
     world = CollisionWorld(scene.robot, specs, scene.T_world_base, profile.margin, profile.motion_resolution,
                            finger_width=opening, prepared=cache[pkey])
     if key is not None:
