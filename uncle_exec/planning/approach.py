@@ -93,23 +93,31 @@ def cone_variants(T_world_grasp: np.ndarray, profile: PlannerProfile) -> list[Co
         X[weak] = np.cross([0.0, 0.0, 1.0], A[weak])
     X /= np.linalg.norm(X, axis=1, keepdims=True)
     AxX = np.cross(A, X)
-    out = []
-    for i, (polar, phi, _) in enumerate(dirs):
-        a = A[i]
-        XR = np.cos(rolls)[:, None] * X[i] + np.sin(rolls)[:, None] * AxX[i]  # (R, 3) jaw axes
-        YR = np.cross(a, XR)
-        for r, roll in enumerate(rolls):
-            if abs(XR[r, 2]) > profile.max_jaw_vertical + 1e-12:
+    # every jaw axis at once: (D, R, 3), as cos(roll) x + sin(roll) (a × x) per direction
+    XR = np.cos(rolls)[None, :, None] * X[:, None] + np.sin(rolls)[None, :, None] * AxX[:, None]
+    YR = np.cross(np.broadcast_to(A[:, None], XR.shape), XR)
+    depths = np.asarray(list(s.depths), dtype=float)
+    C = c[None, None] + depths[None, :, None] * A[:, None]  # (D, K, 3) grasp centres
+    ups = list(s.lift_ups) if s.lift_ups else [profile.lift_up]
+    keep = []  # (direction, roll, depth, lift up) in the order of the loops
+    for i, (polar, _, _) in enumerate(dirs):
+        for r in range(len(rolls)):
+            if abs(XR[i, r, 2]) > profile.max_jaw_vertical + 1e-12:
                 continue
-            for depth in s.depths:
-                for up in s.lift_ups if s.lift_ups else [profile.lift_up]:
+            for k, depth in enumerate(s.depths):
+                for up in ups:
                     if polar == 0.0 and depth == 0.0 and up == profile.lift_up:
                         continue  # the given approach at the given depth: the rolls of step 1
-                    T = np.eye(4)
-                    T[:3, 0], T[:3, 1], T[:3, 2] = XR[r], YR[r], a
-                    T[:3, 3] = c + depth * a
-                    out.append(ConeVariant(polar, phi, float(roll), float(depth), T, float(up)))
-    return out
+                    keep.append((i, r, k, up))
+    if not keep:
+        return []
+    ii, rr, kk = (np.array([t[j] for t in keep], dtype=int) for j in range(3))
+    T = np.zeros((len(keep), 4, 4))
+    T[:, :3, 0], T[:, :3, 1], T[:, :3, 2] = XR[ii, rr], YR[ii, rr], A[ii]
+    T[:, :3, 3] = C[ii, kk]
+    T[:, 3, 3] = 1.0
+    return [ConeVariant(dirs[i][0], dirs[i][1], float(rolls[r]), float(s.depths[k]), T[n], float(up))
+            for n, (i, r, k, up) in enumerate(keep)]
 
 
 PRESCREEN = 5

@@ -103,14 +103,28 @@ def posed_part_triples(poses, part_c, part_r, cols, cap, code, R, t, centre, siz
     ms = np.empty(cap_n, dtype=np.int64)
     lbs = np.empty(cap_n)
     count = 0
+    # one sphere about the posed frame's origin holding every part's bounding sphere: an obstacle beyond it
+    # (plus cap) is beyond every part, so the per-part tests below would drop it anyway
+    reach_all = 0.0
+    for p in range(P):
+        reach_all = max(reach_all, np.sqrt(part_c[p, 0] ** 2 + part_c[p, 1] ** 2 + part_c[p, 2] ** 2) + part_r[p])
+    reach_all = reach_all * (1.0 + 1e-12) + 1e-9
+    near = np.empty(cols.shape[0], dtype=np.bool_)
     for k in range(n):
         T = poses[k]
+        for i in range(cols.shape[0]):
+            m = cols[i]
+            lim = radius[m] + reach_all + cap
+            dx, dy, dz = T[0, 3] - centre[m, 0], T[1, 3] - centre[m, 1], T[2, 3] - centre[m, 2]
+            near[i] = dx * dx + dy * dy + dz * dz < lim * lim + 1e-9
         for p in range(P):
             x = T[0, 0] * part_c[p, 0] + T[0, 1] * part_c[p, 1] + T[0, 2] * part_c[p, 2] + T[0, 3]
             y = T[1, 0] * part_c[p, 0] + T[1, 1] * part_c[p, 1] + T[1, 2] * part_c[p, 2] + T[1, 3]
             z = T[2, 0] * part_c[p, 0] + T[2, 1] * part_c[p, 1] + T[2, 2] * part_c[p, 2] + T[2, 3]
             rp = part_r[p]
             for i in range(cols.shape[0]):
+                if not near[i]:
+                    continue
                 m = cols[i]
                 lim = radius[m] + rp + cap
                 dx, dy, dz = x - centre[m, 0], y - centre[m, 1], z - centre[m, 2]
@@ -204,7 +218,8 @@ def screen_states(Q, rob, obs, held_r, ignore, prim_ignore, eff, self_pad, lower
     """
     (placements, axes, tcp, pj, pc, pr, psph, sj, sc, sr, gj, gc, gr, pair_a, pair_b, aj, ac, ar, gfirst,
      gcount) = rob
-    code, R, t, centre, size, radius, normals, offsets, lo, hi, corder, cstart, ccentre, cradius = obs
+    code, R, t, centre, size, radius, normals, offsets, lo, hi, corder, cstart, ccentre, cradius = obs[:14]
+    clo, chi = obs[14], obs[15]
     n, P = Q.shape[0], pj.shape[0]
     held = held_r >= 0.0
     frames = np.empty((n, 7, 4, 4))
@@ -234,6 +249,8 @@ def screen_states(Q, rob, obs, held_r, ignore, prim_ignore, eff, self_pad, lower
                 dx, dy, dz = px - ccentre[kc, 0], py - ccentre[kc, 1], pz - ccentre[kc, 2]
                 if dx * dx + dy * dy + dz * dz >= reach * reach + 1e-12:
                     continue
+                if _aabb_gap(px, py, pz, kc, clo, chi) >= rp + eff:
+                    continue  # beyond the group's box: beyond every member's box
                 for mi in range(cstart[kc], cstart[kc + 1]):
                     m = corder[mi]
                     if prim_ignore[p, m]:
@@ -286,7 +303,8 @@ def _obstacle_clearance(q, F, Pc, C, G, rob, obs, held_r, prim_ignore, cap, refi
     the joint frames ``F`` and the scratch arrays ``Pc``, ``C``, ``G`` (:func:`_robot_points`)."""
     (placements, axes, tcp, pj, pc, pr, psph, sj, sc, sr, gj, gc, gr, pair_a, pair_b, aj, ac, ar, gfirst,
      gcount) = rob
-    code, R, t, centre, size, radius, normals, offsets, lo, hi, corder, cstart, ccentre, cradius = obs
+    code, R, t, centre, size, radius, normals, offsets, lo, hi, corder, cstart, ccentre, cradius = obs[:14]
+    clo, chi = obs[14], obs[15]
     P = pj.shape[0]
     held = held_r >= 0.0
     _chain(q, placements, axes, F)
@@ -300,6 +318,8 @@ def _obstacle_clearance(q, F, Pc, C, G, rob, obs, held_r, prim_ignore, cap, refi
             dx, dy, dz = px - ccentre[kc, 0], py - ccentre[kc, 1], pz - ccentre[kc, 2]
             if dx * dx + dy * dy + dz * dz >= reach * reach + 1e-12:
                 continue
+            if _aabb_gap(px, py, pz, kc, clo, chi) - rp >= cap:
+                continue  # beyond the group's box: beyond every member's box
             for mi in range(cstart[kc], cstart[kc + 1]):
                 m = corder[mi]
                 if prim_ignore[p, m]:
@@ -433,7 +453,14 @@ def robot_tuple(placements, axes, tcp, kernel_args) -> tuple:
 
 def obstacle_tuple(obs_set, clusters) -> tuple:
     """The kernels' obstacle argument: the arrays of an :class:`~.obstacles.ObstacleSet` (code, R, t, centre, size,
-    radius, normals, offsets, lo, hi) and its groups (:func:`obstacle_clusters`), contiguous."""
+    radius, normals, offsets, lo, hi), its groups (:func:`obstacle_clusters`) and each group's axis-aligned box
+    (lo, hi (K, 3): the union of its members' boxes), contiguous."""
     o = obs_set
     arrays = (o.code.astype(np.int64), o.R, o.t, o.centre, o.size, o.radius, o.normals, o.offsets, o.lo, o.hi)
-    return tuple(np.ascontiguousarray(a) for a in arrays) + tuple(clusters)
+    order, start = clusters[0], clusters[1]
+    K = len(start) - 1
+    clo, chi = np.zeros((K, 3)), np.zeros((K, 3))
+    for k in range(K):
+        members = order[start[k]:start[k + 1]]
+        clo[k], chi[k] = o.lo[members].min(axis=0), o.hi[members].max(axis=0)
+    return tuple(np.ascontiguousarray(a) for a in arrays) + tuple(clusters) + (clo, chi)
