@@ -35,6 +35,12 @@ CORE_FRACTION = 0.3
 softened into nothing (the finger may push it aside, not pass through it)."""
 
 
+DUPLICATE_VERTEX = 1e-10
+"""m: two vertices of a softened hull closer than this may be one corner, which the hull of the points then takes
+once. Measured on the 114 fruit models of the shipped scenes (greenhouse, dense_cluster, clustered, seeds 0–5):
+the hull kept every intersection point, the closest pairs 2.8e-10 m apart."""
+
+
 @dataclass
 class PlannedContact:
     """One neighbour the plan pushes: ``fruit_id``, the ``segment`` (transit/approach/lift/retreat), the
@@ -69,7 +75,7 @@ def soften(spec: ObstacleSpec, depth: float) -> ObstacleSpec:
             s[0] = r - depth
             out.size = s
             return out
-        from scipy.spatial import ConvexHull, HalfspaceIntersection, QhullError
+        from scipy.spatial import ConvexHull, HalfspaceIntersection, QhullError, cKDTree
 
         v = np.asarray(spec.vertices, dtype=float)
         try:
@@ -85,7 +91,10 @@ def soften(spec: ObstacleSpec, depth: float) -> ObstacleSpec:
         hs[:, 3] += shift
         try:
             pts = HalfspaceIntersection(hs, centre).intersections
-            pts = pts[ConvexHull(pts).vertices]
+            # the intersection's points are the offset polytope's vertices; only where two (nearly) coincide, a
+            # corner of more than three facets, is the hull of them needed to keep one
+            if len(pts) < 2 or cKDTree(pts).query(pts, k=2)[0][:, 1].min() <= DUPLICATE_VERTEX:
+                pts = pts[ConvexHull(pts).vertices]
         except (QhullError, ValueError):
             k = 1.0 - shift / max(float(np.linalg.norm(v - centre, axis=1).max()), 1e-9)
             pts = centre + (v - centre) * max(k, CORE_FRACTION)
