@@ -147,14 +147,15 @@ def planned_contacts(world, segments: dict[str, np.ndarray], contexts: dict, sti
     geo = world.geo
     req = coal.DistanceRequest()
     req.enable_signed_distance = True
-    prims = [g for g in range(len(geo.names)) if geo.joint[g] > 0]
+    prims = np.array([g for g in range(len(geo.names)) if geo.joint[g] > 0], dtype=int)
     cover = geo.all_spheres
+    own = [np.nonzero(cover.geom == g)[0] for g in prims]  # each primitive's covering spheres
     for name, path in segments.items():
         ctx = contexts[name]
         ignored = set(ctx.ignore_all_links)
         Q = world.densify(path, ctx)
         frames = world.kin.joint_frames(Q)
-        Cg = geo.prim_bounds.world_centres(frames)  # (n, G, 3)
+        Cg = geo.prim_bounds.world_centres(frames)[:, prims]  # (n, G, 3)
         Cs = cover.world_centres(frames)  # (n, S, 3) every covering sphere
         tcp = world.tcp_poses(frames) if ctx.attached_radius else None
         for m in fruit:
@@ -164,26 +165,28 @@ def planned_contacts(world, segments: dict[str, np.ndarray], contexts: dict, sti
             r_round = rounding_radius(ob.spec)
             centre, rad = world.obs_centres[m], world.obs_radii[m]
             worst, link = 0.0, ""
-            for g in prims:
-                near = np.linalg.norm(Cg[:, g] - centre, axis=1) < rad + geo.prim_bounds.radius[g]
-                if geo.is_finger[g] and ob.spec.name in ctx.ignore:
-                    continue
-                ks = np.nonzero(near)[0]
-                if len(ks) == 0:
-                    continue
-                own = np.nonzero(cover.geom == g)[0]
-                if len(own):
-                    pts = Cs[ks][:, own].reshape(-1, 3)
-                    lb = (world.obs_set.pair_bounds(pts, np.full(len(pts), m)).reshape(len(ks), len(own))
-                          - cover.radius[own][None]).min(axis=1)
-                    ks = ks[lb < 0.0]
-                for k in ks:
-                    T = frames[k, geo.joint[g]] @ geo.placements[g]
-                    d = coal.distance(world.robot.geom_model.geometryObjects[g].geometry,
-                                      coal.Transform3s(T[:3, :3], T[:3, 3]), ob.shape, ob.transform, req,
-                                      coal.DistanceResult()) - r_round
-                    if -d > worst:
-                        worst, link = -d, geo.names[g]
+            # primitives whose bounding sphere meets the neighbour's, then those whose covering spheres come
+            # inside its distance bound: only those can push into it (all pairs at once, then coal in order)
+            near = np.linalg.norm(Cg - centre, axis=2) < rad + geo.prim_bounds.radius[prims][None]  # (n, G)
+            if ob.spec.name in ctx.ignore:
+                near[:, geo.is_finger[prims]] = False
+            kk, gi = np.nonzero(near.T)[::-1]  # pairs in (primitive, state) order
+            if len(kk):
+                sizes = np.array([len(own[i]) for i in gi])
+                if sizes.min() > 0:
+                    sph = np.concatenate([own[i] for i in gi])
+                    pts = Cs[np.repeat(kk, sizes), sph]
+                    v = world.obs_set.pair_bounds(pts, np.full(len(pts), m)) - cover.radius[sph]
+                    lb = np.minimum.reduceat(v, np.concatenate([[0], np.cumsum(sizes)[:-1]]))
+                    kk, gi = kk[lb < 0.0], gi[lb < 0.0]
+            for k, i in zip(kk.tolist(), gi.tolist()):
+                g = int(prims[i])
+                T = frames[k, geo.joint[g]] @ geo.placements[g]
+                d = coal.distance(world.robot.geom_model.geometryObjects[g].geometry,
+                                  coal.Transform3s(T[:3, :3], T[:3, 3]), ob.shape, ob.transform, req,
+                                  coal.DistanceResult()) - r_round
+                if -d > worst:
+                    worst, link = -d, geo.names[g]
             if tcp is not None:
                 sph = coal.Sphere(float(ctx.attached_radius))
                 near = np.linalg.norm(tcp[:, :3, 3] - centre, axis=1) < rad + ctx.attached_radius
