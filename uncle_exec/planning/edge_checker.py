@@ -163,7 +163,7 @@ def warm_up() -> None:
     rob = (P, ax, np.eye(4), i1, f3, f1, np.zeros((1, 1), dtype=np.int64), i1, f3, f1, i1, f3, f1, i0, i0, i1, f3,
            f1, i1, i1)
     obs = (i1, np.zeros((1, 3, 3)), f3, f3, f3, f1, np.zeros((1, 1, 3)), np.zeros((1, 1)), f3, f3,
-           *obstacle_clusters(f3, f1), f3, f3)
+           *obstacle_clusters(f3, f1), f3, f3, f1, f1, f1)
     ign = np.zeros((2, 1), dtype=np.bool_)
     screen_states(Q, rob, obs, -1.0, ign, ign, 0.0, 0.0, -np.ones(6), np.ones(6))
     clearances(Q, rob, obs, -1.0, ign, 0.05, 0.01)

@@ -220,6 +220,9 @@ def screen_states(Q, rob, obs, held_r, ignore, prim_ignore, eff, self_pad, lower
      gcount) = rob
     code, R, t, centre, size, radius, normals, offsets, lo, hi, corder, cstart, ccentre, cradius = obs[:14]
     clo, chi = obs[14], obs[15]
+    ccx, ccy, ccz = obs[16], obs[17], obs[18]
+    K = cradius.shape[0]
+    hit = np.empty(K, dtype=np.bool_)
     n, P = Q.shape[0], pj.shape[0]
     held = held_r >= 0.0
     frames = np.empty((n, 7, 4, 4))
@@ -244,10 +247,12 @@ def screen_states(Q, rob, obs, held_r, ignore, prim_ignore, eff, self_pad, lower
         for p in range(P + (1 if held else 0)):
             rp = pr[p] if p < P else held_r
             px, py, pz = Pc[p, 0], Pc[p, 1], Pc[p, 2]
-            for kc in range(ccentre.shape[0]):
+            for kc in range(K):  # every group's sphere test in one branch-free pass
                 reach = rp + cradius[kc] + eff
-                dx, dy, dz = px - ccentre[kc, 0], py - ccentre[kc, 1], pz - ccentre[kc, 2]
-                if dx * dx + dy * dy + dz * dz >= reach * reach + 1e-12:
+                dx, dy, dz = px - ccx[kc], py - ccy[kc], pz - ccz[kc]
+                hit[kc] = dx * dx + dy * dy + dz * dz < reach * reach + 1e-12
+            for kc in range(K):
+                if not hit[kc]:
                     continue
                 if _aabb_gap(px, py, pz, kc, clo, chi) >= rp + eff:
                     continue  # beyond the group's box: beyond every member's box
@@ -453,8 +458,8 @@ def robot_tuple(placements, axes, tcp, kernel_args) -> tuple:
 
 def obstacle_tuple(obs_set, clusters) -> tuple:
     """The kernels' obstacle argument: the arrays of an :class:`~.obstacles.ObstacleSet` (code, R, t, centre, size,
-    radius, normals, offsets, lo, hi), its groups (:func:`obstacle_clusters`) and each group's axis-aligned box
-    (lo, hi (K, 3): the union of its members' boxes), contiguous."""
+    radius, normals, offsets, lo, hi), its groups (:func:`obstacle_clusters`), each group's axis-aligned box
+    (lo, hi (K, 3): the union of its members' boxes) and its centre's x, y, z (K,) apart, contiguous."""
     o = obs_set
     arrays = (o.code.astype(np.int64), o.R, o.t, o.centre, o.size, o.radius, o.normals, o.offsets, o.lo, o.hi)
     order, start = clusters[0], clusters[1]
@@ -463,4 +468,6 @@ def obstacle_tuple(obs_set, clusters) -> tuple:
     for k in range(K):
         members = order[start[k]:start[k + 1]]
         clo[k], chi[k] = o.lo[members].min(axis=0), o.hi[members].max(axis=0)
-    return tuple(np.ascontiguousarray(a) for a in arrays) + tuple(clusters) + (clo, chi)
+    gc = np.asarray(clusters[2], dtype=np.float64).reshape(-1, 3)
+    soa = tuple(np.ascontiguousarray(gc[:, i]) for i in range(3))  # the groups' centres by coordinate
+    return tuple(np.ascontiguousarray(a) for a in arrays) + tuple(clusters) + (clo, chi) + soa
