@@ -35,7 +35,7 @@ from .compliance import PlannedContact, planned_contacts
 from .detach import end_pose, lift_waypoints, waypoint_path
 from .grasp_screen import GripperScreen
 from .limits import path_outside
-from .worlds import OPENING_STEP, _LazyWorlds, _world_for  # noqa: F401  (OPENING_STEP: API)
+from .worlds import OPENING_STEP, _LazyWorlds, _scene_cache, _world_for  # noqa: F401  (OPENING_STEP: API)
 from .blas import blas_single_threaded
 from .cartesian import cartesian_line
 from .ik import solve_ik
@@ -254,10 +254,14 @@ def plan_pick(scene: PlanningScene, target_fruit_id: int, grasp, profile: Planne
     soft = profile.compliant.plan_depth + profile.margin + profile.motion_resolution / 2.0 \
         if profile.compliant is not None and profile.models_kind("fruit") else 0.0
     depths = [0.0] + ([soft] if soft > 0.0 else [])
+    since = _clocks()
+    cache = _scene_cache(scene)  # once per query: the scene does not change while it is planned
+    _spent(timings, "setup", since)
+
     def build(d: float, opening) -> tuple:  # a collision world, its time kept as the "setup" stage
         since = _clocks()
         try:
-            return _world_for(scene, profile, target_fruit_id, T_grasp[:3, 3], width / 2.0, d, opening)
+            return _world_for(scene, profile, target_fruit_id, T_grasp[:3, 3], width / 2.0, d, opening, cache)
         finally:
             _spent(timings, "setup", since)
 

@@ -89,6 +89,13 @@ def aabb_gaps(points, idx, lo, hi):
     return out
 
 
+CHUNK = 8
+"""Poses per run whose nearby obstacles :func:`posed_part_triples` finds once."""
+PREFILTER_PAD = 1e-6
+"""m added to the prefilter spheres of :func:`posed_part_triples`: more than the 1e-9 m² slack of the squared
+tests can shift a threshold, so a prefilter never drops a pair the per-part test keeps."""
+
+
 @njit(cache=True)
 def posed_part_triples(poses, part_c, part_r, cols, cap, code, R, t, centre, size, radius, normals, offsets, lo, hi):
     """The (pose, part, obstacle) triples whose lower bound comes below ``cap`` [m], for parts with bounding
@@ -108,11 +115,31 @@ def posed_part_triples(poses, part_c, part_r, cols, cap, code, R, t, centre, siz
     reach_all = 0.0
     for p in range(P):
         reach_all = max(reach_all, np.sqrt(part_c[p, 0] ** 2 + part_c[p, 1] ** 2 + part_c[p, 2] ** 2) + part_r[p])
-    reach_all = reach_all * (1.0 + 1e-12) + 1e-9
+    reach_all += PREFILTER_PAD
     near = np.empty(cols.shape[0], dtype=np.bool_)
+    chunk = np.empty(cols.shape[0], dtype=np.bool_)
     for k in range(n):
         T = poses[k]
+        if k % CHUNK == 0:  # the obstacles near a run of CHUNK poses: one sphere around their origins
+            e = min(n, k + CHUNK)
+            mx, my, mz = 0.0, 0.0, 0.0
+            for j in range(k, e):
+                mx, my, mz = mx + poses[j, 0, 3], my + poses[j, 1, 3], mz + poses[j, 2, 3]
+            mx, my, mz = mx / (e - k), my / (e - k), mz / (e - k)
+            rr = 0.0
+            for j in range(k, e):
+                dx, dy, dz = poses[j, 0, 3] - mx, poses[j, 1, 3] - my, poses[j, 2, 3] - mz
+                rr = max(rr, np.sqrt(dx * dx + dy * dy + dz * dz))
+            rr += PREFILTER_PAD
+            for i in range(cols.shape[0]):
+                m = cols[i]
+                lim = radius[m] + reach_all + rr + cap
+                dx, dy, dz = mx - centre[m, 0], my - centre[m, 1], mz - centre[m, 2]
+                chunk[i] = dx * dx + dy * dy + dz * dz < lim * lim + 1e-9
         for i in range(cols.shape[0]):
+            if not chunk[i]:
+                near[i] = False
+                continue
             m = cols[i]
             lim = radius[m] + reach_all + cap
             dx, dy, dz = T[0, 3] - centre[m, 0], T[1, 3] - centre[m, 1], T[2, 3] - centre[m, 2]

@@ -46,7 +46,7 @@ def _scene_cache(scene) -> dict:
 
 def _world_for(scene, profile: PlannerProfile, target_fruit_id: int | None,
                target_centre: np.ndarray | None, target_radius: float | None, soft_depth: float = 0.0,
-               pregrasp_opening: float | None = None):
+               pregrasp_opening: float | None = None, cache: dict | None = None):
     """Collision world with the modelled obstacles; returns (world, target obstacle name or None).
 
     ``soft_depth`` > 0: the neighbouring fruit (kind ``fruit``, not the target) are softened by that
@@ -54,7 +54,9 @@ def _world_for(scene, profile: PlannerProfile, target_fruit_id: int | None,
     ``pregrasp_opening`` [m] overrides the profile's (the fingers are modelled at grasp width + it).
 
     Worlds are cached on the scene (keyed on the profile's collision settings, the target, the jaw
-    opening and the softening); the obstacle arrays and coal shapes are shared by all worlds of one scene."""
+    opening and the softening); the obstacle arrays and coal shapes are shared by all worlds of one scene.
+    ``cache``: the scene's cache (:func:`_scene_cache`) when the caller already holds it (one query's worlds: the
+    scene cannot change in between), else looked up."""
     opening = None
     if target_radius is not None:
         # rounded up to OPENING_STEP: the fingers' geometry is cached per opening, and a wider modelled
@@ -63,7 +65,7 @@ def _world_for(scene, profile: PlannerProfile, target_fruit_id: int | None,
         opening = np.ceil((2.0 * target_radius + extra) / OPENING_STEP - 1e-9) * OPENING_STEP
     given = [s for s in scene.obstacles if s.kind == "fruit" and s.fruit_id == target_fruit_id] \
         if target_fruit_id is not None else []
-    cache = _scene_cache(scene)
+    cache = _scene_cache(scene) if cache is None else cache
     key = None
     if given or target_fruit_id is None:  # a synthesised target sphere depends on the grasp: not cached
         kinds = tuple(sorted({s.kind for s in scene.obstacles if profile.models_kind(s.kind)}))
