@@ -3,9 +3,11 @@ the collision checker (sphere broad phase + coal) against a coal-only check."""
 
 from __future__ import annotations
 
+import json
 import logging
 import time
 from collections import Counter
+from pathlib import Path
 
 import numpy as np
 
@@ -28,6 +30,10 @@ def register_bench(sub) -> None:
                         "per scenario and context (0: skip)")
     p.add_argument("--fallback", action="store_true",
                    help="also plan every successful pick's transit again with OMPL alone (no straight line or detour)")
+    p.add_argument("--fingerprints", type=Path, default=None,
+                   help="write what every query returned (failure reason, or a digest of the plan) to this JSON file")
+    p.add_argument("--reference", type=Path, default=None,
+                   help="compare what every query returned with a --fingerprints file of another version")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.set_defaults(func=run)
 
@@ -131,7 +137,16 @@ def run(args) -> int:
     jobs = [(sc, seed) for sc in args.scenarios for seed in range(args.seeds)]
     per = {p.name: {"t": [], "ok": 0, "n": 0, "states": 0, "reasons": Counter(), "methods": Counter()} for p in profiles}
     checker = None
-    from .checker_bench import StageTimes, forced_fallback, scene_checks
+    from ..errors import UserError
+    from .checker_bench import StageTimes, compare_fingerprints, forced_fallback, plan_fingerprint, scene_checks
+
+    reference = None
+    if args.reference is not None:
+        try:
+            reference = json.loads(Path(args.reference).read_text())
+        except (OSError, ValueError) as exc:
+            raise UserError(f"--reference {args.reference}: cannot read a fingerprints file ({exc})") from None
+    prints: dict[str, dict] = {}
     from .edge_checker import warm_up
 
     warm_up()  # compiled kernels loaded before the first timed query
@@ -164,6 +179,7 @@ def run(args) -> int:
                         s.setdefault("t_by", {}).setdefault(world.scenario.name, []).append(dt)
                         s.setdefault("c_by", {}).setdefault(world.scenario.name, []).append(dc)
                         s["states"] += plan.checks
+                        prints[f"{world.scenario.name}/{seed}/{prof.name}/{f.fruit_id}/{pitch:g}"] = plan_fingerprint(plan)
                         stages[prof.name].add(plan.timings, dt, getattr(plan, "method", None), dc)
                         if isinstance(plan, PlanFailure):
                             s["reasons"][f"{plan.stage}:{plan.reason}"] += 1
@@ -225,6 +241,13 @@ def run(args) -> int:
                      f"single {checker['single_state_per_s']:.0f}/s, coal-only {checker['coal_only_states_per_s']:.0f}/s"])
     if verdicts:
         result["verdicts"] = verdicts
+    if args.fingerprints is not None:
+        Path(args.fingerprints).write_text(json.dumps(prints, indent=1, sort_keys=True))
+    if reference is not None:
+        result["reference"] = compare_fingerprints(prints, reference)
+        rows.append(["same as reference", result["reference"]["compared"],
+                     result["reference"]["identical"] / max(1, result["reference"]["compared"]), None, None, None,
+                     f"{result['reference']['differ']} differ"])
     emit(result, args.json, "pick planning", ["profile", "queries", "success", "median ms", "p95 ms", "states/s",
                                               "top failures / notes"], rows)
     if not args.json:

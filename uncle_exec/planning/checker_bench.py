@@ -177,6 +177,36 @@ class StageTimes:
         return out
 
 
+def plan_fingerprint(plan) -> dict:
+    """What a pick query returned, to compare two versions of the planner on the same queries: a failure's stage,
+    reason and detail, or a plan's transit method, neighbours, detach motion, finger width, planned contacts and a
+    digest of every segment's joint path and the grasp pose (rounded to 1e-9 rad / m)."""
+    import hashlib
+
+    if not hasattr(plan, "segments"):
+        return {"ok": False, "stage": plan.stage, "reason": plan.reason, "detail": plan.detail}
+    h = hashlib.sha1()
+    for seg in plan.segments:
+        h.update(seg.name.encode())
+        h.update(np.round(np.asarray(seg.q, dtype=float), 9).tobytes())
+        h.update(repr(float(seg.speed_scale)).encode())
+    h.update(np.round(np.asarray(plan.T_world_grasp, dtype=float), 9).tobytes())
+    return {"ok": True, "method": plan.method, "neighbours": plan.neighbours, "detach": plan.detach,
+            "finger_width": round(float(plan.finger_width), 9),
+            "contacts": [[int(c.fruit_id), c.segment, round(float(c.displacement), 7)] for c in plan.contacts],
+            "paths": h.hexdigest()}
+
+
+def compare_fingerprints(got: dict, ref: dict) -> dict:
+    """Queries (keys ``scenario/seed/profile/fruit/pitch``) in both ``got`` and ``ref`` ({key: fingerprint}):
+    how many, how many identical, and the keys that differ (first 20) with both fingerprints."""
+    both = sorted(set(got) & set(ref))
+    bad = [k for k in both if got[k] != ref[k]]
+    return {"compared": len(both), "identical": len(both) - len(bad), "differ": len(bad),
+            "only_here": len(set(got) - set(ref)), "only_in_reference": len(set(ref) - set(got)),
+            "differing": [{"query": k, "here": got[k], "reference": ref[k]} for k in bad[:20]]}
+
+
 def forced_fallback(scene, profile, fruit_id: int, grasp, plan) -> dict:
     """The transit of a planned pick planned again, the default way (straight line, detours, OMPL: its CPU time)
     and with OMPL alone (no straight line, no detour: wall and CPU time [s], success, states checked, and whether
