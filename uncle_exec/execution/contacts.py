@@ -134,6 +134,7 @@ class ContactMonitor:
         self._last_seen: dict[tuple, float] = {}
         self.grip = GripContact()
         self.holding = False
+        self.hold_t: float | None = None  # s: simulated time the jaws first held the target (start_hold)
         self._no_grip_time = 0.0
         self._attached = target_fruit_id is not None and world.fruit_attached(target_fruit_id)
         self._peak_grip = 0.0
@@ -238,6 +239,8 @@ class ContactMonitor:
         """The jaws closed on the target: slip is measured from the first step of the detach pull on (once the
         jaws have settled at full force)."""
         self.holding = True
+        if self.hold_t is None:
+            self.hold_t = float(self.world.sim_time)
         self._slip_pending = True
 
     def _slip_reference(self) -> None:

@@ -15,7 +15,11 @@ hit, slip, damage or mis-capture), the obstacle-hit rate, and the plain in-baske
 a hit (``inbasket_given_hit``) and without one (``inbasket_given_no_hit``) — the paper's criterion
 excludes hits by definition, so only the plain rate can show what a hit costs; a refused plan cannot hit, so
 ``inbasket_given_no_hit_executed`` counts only the executed picks without a hit. ``events`` counts every
-execution event by kind. The gripper is the paper's (``w40``, w = 0.04 m) unless ``--gripper w60``.
+execution event by kind. The same split by hits *before the jaws held the target* (transit, approach, the closing;
+the cut is defined in :mod:`uncle_exec.harvest.hit_phase`) goes beside it: ``hit_rate_before_close``,
+``inbasket_given_hit_before_close``, ``inbasket_given_no_hit_before_close`` (and ``…_executed``), and the paper's
+criterion split the same way (``paper_success_given_…``, 0 given a hit by definition, and ``secure_given_…``: the
+criterion without its collision clause). Contacts while the fruit is held are exposure, not the paper's mechanism. The gripper is the paper's (``w40``, w = 0.04 m) unless ``--gripper w60``.
 Trials are written one line each to ``compare.jsonl`` (atomic rewrite) with one record per attempt
 (hits, events, target displacement, slip), and ``--resume`` skips done ones.
 """
@@ -30,6 +34,7 @@ from pathlib import Path
 
 from ..console import emit, progress
 from ..errors import UserError
+from .hit_phase import BeforeCloseSplit
 from .trials import run_trials
 from .viz import add_viz_arguments, per_trial_viz
 
@@ -78,6 +83,7 @@ class ArmTotals:
     events: dict | None = None
     refused: int = 0
     damaged: int = 0
+    before_close: BeforeCloseSplit | None = None  # hits before the jaws held the target (hit_phase.py)
 
     def row(self) -> dict:
         s_lo, s_hi = wilson(self.successes, self.attempts)
@@ -100,7 +106,8 @@ class ArmTotals:
                 "refusal_rate": self.refused / n if n else float("nan"),
                 "refusal_ci95": list(wilson(self.refused, n)),
                 "damage_rate": self.damaged / n if n else float("nan"),
-                "damage_ci95": list(wilson(self.damaged, n))}
+                "damage_ci95": list(wilson(self.damaged, n)),
+                **(self.before_close or BeforeCloseSplit()).row()}
 
 
 def _attempt(r) -> dict:
@@ -111,7 +118,9 @@ def _attempt(r) -> dict:
             "target_displacement_mm": r.target_displacement_mm, "grasp_offset_mm": r.grasp_offset_mm,
             "slip_max_mm": ex.get("slip_max_mm"), "pivot_max_deg": ex.get("pivot_max_deg"), "knocked_off": list(r.knocked_off),
             "neighbour_damage": list(r.neighbour_damage), "mis_capture": list(r.mis_capture),
-            "detached": bool(r.detached)}
+            "detached": bool(r.detached), "hit_phases": {k: list(v) for k, v in r.hit_phases.items()},
+            "hits_before_close": list(r.hits_before_close), "hit_log": [dict(h) for h in r.hit_log],
+            "hold_t_s": ex.get("hold_t_s")}
 
 
 def run_trial(scenario: str, seed: int, source: str, profile: str, gripper: str = PAPER_GRIPPER) -> dict:
@@ -165,7 +174,7 @@ def _safe_trial(job: tuple) -> dict:
 
 def aggregate(records: list[dict]) -> list[dict]:
     """Pool the trials of each arm (see the module docstring); trials with an error are left out."""
-    totals = {(src, prof): ArmTotals(src, prof, events={}) for src, prof in ARMS}
+    totals = {(src, prof): ArmTotals(src, prof, events={}, before_close=BeforeCloseSplit()) for src, prof in ARMS}
     for r in records:
         t = totals.get((r["clouds"], r["profile"]))
         if t is None or "error" in r:
@@ -180,6 +189,7 @@ def aggregate(records: list[dict]) -> list[dict]:
         t.in_basket_fruit += int(r.get("n_in_basket", 0))
         t.paper_successes += int(r.get("n_paper_success", 0))
         for a in r.get("attempts", ()):
+            t.before_close.add(a)
             if a["hits"]:
                 t.basket_hit += int(a["in_basket"])
             else:
@@ -268,6 +278,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
                       fmt(r["paper_success"]),
                       f'{r["hit_rate"]:.3f} [{r["hit_ci95"][0]:.3f}, {r["hit_ci95"][1]:.3f}]',
                       fmt(r["inbasket_given_hit"]), fmt(r["inbasket_given_no_hit"]),
+                      fmt(r["hit_rate_before_close"]), fmt(r["inbasket_given_hit_before_close"]),
+                      fmt(r["inbasket_given_no_hit_before_close"]),
                       f'{r["refusal_rate"]:.3f} [{r["refusal_ci95"][0]:.3f}, {r["refusal_ci95"][1]:.3f}]',
                       f'{r["damage_rate"]:.3f}',
                       ", ".join(f"{k} {v}" for k, v in r["events"].items() if k not in ("scene_contact", "detached")),
@@ -275,5 +287,6 @@ def cmd_compare(args: argparse.Namespace) -> int:
     emit(result, args.json, f"Effect of fruit-aware planning (centroid grasping, 0 % occlusion, gripper {args.gripper}; "
          "95 % Wilson intervals)",
          ["arm", "attempts", "yield", "in basket, undamaged / attempts", "paper criterion", "obstacle-hit rate",
-          "in basket | hit", "in basket | no hit", "refusals", "damage", "events", "paper success / hit"], table)
+          "in basket | hit", "in basket | no hit", "hit before close", "in basket | hit before close",
+          "in basket | no hit before close", "refusals", "damage", "events", "paper success / hit"], table)
     return 0

@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from .contact_log import NeighbourTracker, compare_contacts
+from .hit_phase import hit_log, hit_phases, hits_before_close
 from .separate import separate
 from .observe import NULL_OBSERVER, capture_frame
 from .order import targets, unripe_target
@@ -248,6 +249,7 @@ class Harvester:
         from ..planning.trajectory import TrajectoryError, parameterize_segments
 
         world, backend, robot = self.world, self.backend, self.world.robot
+        self._t_attempt = float(world.sim_time)  # hit times are logged from here
         t0 = time.perf_counter()
         scene = PlanningScene(robot, world.T_world_base, self._obstacles(fid, observations), world.arm.get_q())
         plan, used, failures = self._plan_first_feasible(fid, grasps, scene)
@@ -325,6 +327,9 @@ class Harvester:
 
         events = list(monitor.events)  # everything this attempt caused (settling included)
         rec.obstacle_hits = sorted({int(e.fruit_id) for e in events if e.kind == "obstacle_hit" and e.fruit_id is not None})
+        rec.hit_log = hit_log(events, monitor.hold_t, t0=float(self._t_attempt))
+        rec.hit_phases, rec.hits_before_close = hit_phases(rec.hit_log), hits_before_close(rec.hit_log)
+        rec.execution["hold_t_s"] = None if monitor.hold_t is None else float(monitor.hold_t) - float(self._t_attempt)
         rec.damage = any(e.kind == "damage" for e in events)
         dropped = any(e.kind == "dropped" for e in events)
         rec.in_basket = bool(world.fruit_in_basket(fid))

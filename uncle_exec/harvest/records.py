@@ -42,6 +42,9 @@ class FruitRecord:
     mis_capture: list[str] = field(default_factory=list)  # what the jaws closed on besides the target
     target_displacement_mm: float | None = None  # target centre moved between planning and jaw closing
     grasp_offset_mm: list[float] | None = None  # target centre in the TCP frame at closing (x = jaw axis)
+    hit_phases: dict[str, list[int]] = field(default_factory=dict)  # execution phase -> neighbours touched in it
+    hits_before_close: list[int] = field(default_factory=list)  # neighbours touched before the jaws held (hit_phase.py)
+    hit_log: list[dict[str, Any]] = field(default_factory=list)  # each hit: fruit, phase, time, peak force, link
 
 
 @dataclass
