@@ -22,6 +22,9 @@ def register_bench(bench_sub) -> None:
     from .pick_curves import register_bench as register_pick_curves
 
     register_pick_curves(bench_sub)
+    from .hit_curves import register_bench as register_hit_curves
+
+    register_hit_curves(bench_sub)
 
 
 def cmd_bench_harvest(args: argparse.Namespace) -> int:
