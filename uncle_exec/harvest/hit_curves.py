@@ -57,12 +57,23 @@ def finger_overlap(world, target: int, neighbour: int, T_grasp: np.ndarray, open
     return float(open_width / 2.0 + PAD_THICKNESS - np.min(side * local[band, 0])), side
 
 
-def _scenario(base: str, gap: float, gripper: str):
+STEMS = ("scenario", "soft", "stiff")
+"""``--stems``: the scenario's stem ranges, or every stem at the soft (lower) or stiff (upper) end of each stated range
+(modulus, peduncle and truss diameter). No measured strawberry peduncle stiffness exists (PLANT_FACTS.md), so the
+ends of the ranges are the sensitivity to report."""
+
+
+def _scenario(base: str, gap: float, gripper: str, stems: str = "scenario"):
     from ..world import load_scenario
 
     sc = load_scenario(base)
     sc.fruit = sc.fruit.model_copy(update={"count": 2, "clusters": 1, "gap": (gap, gap), "y_span": 0.02})
     sc.plants = sc.plants.model_copy(update={"count": 1})
+    if stems != "scenario":
+        end = 0 if stems == "soft" else 1
+        st = sc.stems
+        sc.stems = st.model_copy(update={k: (getattr(st, k)[end],) * 2
+                                         for k in ("modulus", "peduncle_diameter", "truss_diameter")})
     sc.robot.gripper = gripper
     return sc
 
@@ -76,13 +87,13 @@ def _grasp(world, pitch: float, profile):
     return g, min(world.robot.gripper_max_width, width + float(profile.pregrasp_opening))
 
 
-def _build(base: str, seed: int, overlap: float, gripper: str, pitch: float, profile):
+def _build(base: str, seed: int, overlap: float, gripper: str, pitch: float, profile, stems: str = "scenario"):
     """The world whose neighbour (fruit 1) meets the finger at ``overlap`` [m] (or as near as a gap ≥ 0 allows)."""
     from ..world import World
 
     gap, tried = START_GAP, []
     for _ in range(MAX_ITER):
-        world = World.build(_scenario(base, gap, gripper), seed=seed)
+        world = World.build(_scenario(base, gap, gripper, stems), seed=seed)
         world.settle(1.0)
         g, open_w = _grasp(world, pitch, profile)
         ov, side = finger_overlap(world, 0, 1, g.pose, open_w)
@@ -92,7 +103,7 @@ def _build(base: str, seed: int, overlap: float, gripper: str, pitch: float, pro
             return world, g, gap, ov, side, tried
         world.close()
         gap = nxt
-    world = World.build(_scenario(base, gap, gripper), seed=seed)
+    world = World.build(_scenario(base, gap, gripper, stems), seed=seed)
     world.settle(1.0)
     g, open_w = _grasp(world, pitch, profile)
     ov, side = finger_overlap(world, 0, 1, g.pose, open_w)
@@ -101,14 +112,14 @@ def _build(base: str, seed: int, overlap: float, gripper: str, pitch: float, pro
 
 
 def hit_trial(base: str, seed: int, overlap_m: float, gripper: str = "w40", pitch: float = 0.35,
-              profile: str = "naive") -> dict:
+              profile: str = "naive", stems: str = "scenario") -> dict:
     """One naive centroid pick of the target past its neighbour at ``overlap_m``; the outcome record."""
     from ..planning import load_profile
     from .hit_phase import secure_lift
     from .loop import FruitRecord, Harvester, HarvestSettings
 
     prof = load_profile(profile)
-    world, g, gap, ov, side, tried = _build(base, seed, overlap_m, gripper, pitch, prof)
+    world, g, gap, ov, side, tried = _build(base, seed, overlap_m, gripper, pitch, prof, stems)
     try:
         fr = world.fruits
         surface_gap = _surface_gap(world)
@@ -122,7 +133,7 @@ def hit_trial(base: str, seed: int, overlap_m: float, gripper: str = "w40", pitc
         out = {"seed": seed, "overlap_set_mm": 1e3 * overlap_m, "overlap_mm": 1e3 * ov, "side": side,
                "gap_layout_mm": 1e3 * gap, "surface_gap_mm": 1e3 * surface_gap, "builds": len(tried),
                "target_width_mm": 2e3 * fr[0].shape.max_radius, "neighbour_width_mm": 2e3 * fr[1].shape.max_radius,
-               "break_force_n": fr[0].break_force, "gripper": gripper, "planned": planned, "outcome": rec.outcome,
+               "break_force_n": fr[0].break_force, "gripper": gripper, "stems": stems, "planned": planned, "outcome": rec.outcome,
                "reason": rec.reason, "grasp_roll_changed": bool(rec.plan.get("grasp_roll_changed", False)),
                "hit_before_close": bool(before), "hit_any": bool(rec.obstacle_hits),
                "hit_phases": rec.hit_phases, "peak_force_before_close_n": max((x["peak_force_n"] for x in before), default=0.0),
@@ -186,6 +197,8 @@ def register_bench(bench_sub) -> None:
     p.add_argument("--overlaps", type=float, nargs="+", default=list(OVERLAPS_MM),
                    help="finger overlap with the neighbour [mm] (≤ 0: passes clear)")
     p.add_argument("--profile", default="naive", help="planner profile (naive: neighbours not modelled)")
+    p.add_argument("--stems", choices=STEMS, default="scenario",
+                   help="stem stiffness: the scenario's ranges, or all stems at the soft / stiff end of them")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_hit_curves)
 
@@ -208,7 +221,7 @@ def cmd_hit_curves(args: argparse.Namespace) -> int:
     records = []
     for o, seed in progress(jobs, "hit curves", enabled=not args.json):
         try:
-            records.append(hit_trial(args.scenario, seed, o / 1e3, args.gripper, args.pitch, args.profile))
+            records.append(hit_trial(args.scenario, seed, o / 1e3, args.gripper, args.pitch, args.profile, args.stems))
         except UserError as exc:  # a pair that cannot be hung: recorded, not fatal
             records.append({"seed": seed, "overlap_set_mm": o, "error": str(exc)})
     ok = [r for r in records if "error" not in r]
@@ -216,7 +229,7 @@ def cmd_hit_curves(args: argparse.Namespace) -> int:
     pooled = {"hit_before_close": summarise([r for r in ok if r["hit_before_close"] and r["planned"]]),
               "no_hit_before_close": summarise([r for r in ok if not r["hit_before_close"] and r["planned"]])}
     result = {"machine": f"{platform.machine()} {platform.processor() or ''}".strip(), "scenario": args.scenario,
-              "gripper": args.gripper, "pitch": args.pitch, "profile": args.profile, "trials": args.trials,
+              "gripper": args.gripper, "pitch": args.pitch, "profile": args.profile, "stems": args.stems, "trials": args.trials,
               "first_seed": args.seed, "wall_s": time.perf_counter() - t0, "curve": curve, "pooled": pooled,
               "records": records, "errors": [r for r in records if "error" in r]}
 
@@ -235,7 +248,7 @@ def cmd_hit_curves(args: argparse.Namespace) -> int:
               fmt(v["held"]), fmt(v["mis_capture"]), fmt(v["slip"]), fmt(v["in_basket"]), fmt(v["secure"]),
               fmt(v["paper_success"])] for k, v in pooled.items()]
     emit(result, args.json, f"hit curves: {args.scenario}, one truss-mate, gripper {args.gripper}, profile "
-         f"{args.profile} (centroid grasp; Wilson 95 %)",
+         f"{args.profile}, stems {args.stems} (centroid grasp; Wilson 95 %)",
          ["overlap set mm", "overlap mm (median)", "gap mm (median)", "n", "hit before close", "target moved mm (median)",
           "|offset x| mm (median)", "both jaws held", "mis-capture", "slip", "in basket", "secure lift",
           "paper criterion"], rows)
