@@ -107,7 +107,7 @@ class ArmTotals:
                 "refusal_ci95": list(wilson(self.refused, n)),
                 "damage_rate": self.damaged / n if n else float("nan"),
                 "damage_ci95": list(wilson(self.damaged, n)),
-                **(self.before_close or BeforeCloseSplit()).row()}
+                **(self.before_close or BeforeCloseSplit()).row(_rate)}
 
 
 def _attempt(r) -> dict:

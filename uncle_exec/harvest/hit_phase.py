@@ -22,6 +22,7 @@ seconds, forces N.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 BEFORE_CLOSE_PHASES = ("transit", "approach")
@@ -74,13 +75,6 @@ def secure_lift(attempt: dict[str, Any]) -> bool:
                 and not attempt.get("neighbour_damage") and not attempt.get("mis_capture"))
 
 
-def _rate(k: int, n: int) -> dict[str, Any]:
-    from .compare import wilson
-
-    lo, hi = wilson(k, n)
-    return {"k": int(k), "n": int(n), "rate": k / n if n else float("nan"), "ci95": [lo, hi]}
-
-
 class BeforeCloseSplit:
     """Per arm: attempts split by whether a neighbour was touched before the jaws held the target.
 
@@ -111,8 +105,8 @@ class BeforeCloseSplit:
                 self.basket_no_hit_executed += int(bool(attempt.get("in_basket")))
                 self.secure_no_hit_executed += int(secure_lift(attempt))
 
-    def row(self) -> dict[str, Any]:
-        """The compare JSON keys of the split, each ``{k, n, rate, ci95}`` (Wilson 95 %)."""
+    def row(self, _rate: Callable[[int, int], dict[str, Any]]) -> dict[str, Any]:
+        """The compare JSON keys of the split, each ``_rate(k, n)`` (compare's ``{k, n, rate, ci95}``, Wilson 95 %)."""
         no = self.n - self.hit
         return {"hit_rate_before_close": _rate(self.hit, self.n),
                 "inbasket_given_hit_before_close": _rate(self.basket[True], self.hit),
