@@ -26,6 +26,8 @@ from __future__ import annotations
 import argparse
 import platform
 import time
+from contextlib import contextmanager
+from dataclasses import replace
 
 import numpy as np
 
@@ -39,6 +41,7 @@ TIP_AHEAD = 0.015  # m, finger tips ahead of the TCP along the approach (z)
 MAX_ITER = 4  # layout builds to reach the overlap
 TOLERANCE = 0.0005  # m: an overlap this close to the set one is reached
 START_GAP = 0.010  # m, first gap tried
+START_LATERAL = 0.040  # m, first lateral offset tried for a neighbour in front
 
 
 def finger_overlap(world, target: int, neighbour: int, T_grasp: np.ndarray, open_width: float,
@@ -87,39 +90,74 @@ def _grasp(world, pitch: float, profile):
     return g, min(world.robot.gripper_max_width, width + float(profile.pregrasp_opening))
 
 
-def _build(base: str, seed: int, overlap: float, gripper: str, pitch: float, profile, stems: str = "scenario"):
-    """The world whose neighbour (fruit 1) meets the finger at ``overlap`` [m] (or as near as a gap ≥ 0 allows)."""
+@contextmanager
+def _neighbour_at(depth: float, lateral: float):
+    """While building: hang fruit 1 ``depth`` [m] nearer the robot than fruit 0 (−x; the robot faces the gutter
+    along +x) and ``lateral`` [m] beside it along y (calyx to calyx, on the side the layout chose), at the height the
+    layout gave it. The layout's own rules hang truss-mates side by side at one depth; this places a neighbour in
+    front, partly across the target's way in."""
+    from ..world import scene
+
+    original = scene.place_fruit
+
+    def place(sc, shapes, rng, cam):
+        pl = original(sc, shapes, rng, cam)
+        T0, T1 = pl[0].T_world_fruit, pl[1].T_world_fruit.copy()
+        side = 1.0 if T1[1, 3] >= T0[1, 3] else -1.0
+        T1[0, 3], T1[1, 3] = T0[0, 3] - depth, T0[1, 3] + side * lateral
+        pl[1] = replace(pl[1], T_world_fruit=T1)
+        return pl
+
+    scene.place_fruit = place
+    try:
+        yield
+    finally:
+        scene.place_fruit = original
+
+
+def _build(base: str, seed: int, overlap: float, gripper: str, pitch: float, profile, stems: str = "scenario",
+           depth: float = 0.0):
+    """The world whose neighbour (fruit 1) meets the finger at ``overlap`` [m], or as near as the fruit allow
+    without touching through each other. Side by side (``depth`` 0) the layout's gap is varied; with the
+    neighbour ``depth`` in front, its lateral offset."""
     from ..world import World
 
-    gap, tried = START_GAP, []
-    for _ in range(MAX_ITER):
-        world = World.build(_scenario(base, gap, gripper, stems), seed=seed)
+    param, lo, tried = (START_GAP, 0.0, []) if depth <= 0.0 else (START_LATERAL, 0.0, [])
+
+    def make(v):
+        sc = _scenario(base, v if depth <= 0.0 else START_GAP, gripper, stems)
+        if depth <= 0.0:
+            return World.build(sc, seed=seed)
+        with _neighbour_at(depth, v):
+            return World.build(sc, seed=seed)
+
+    for i in range(MAX_ITER + 1):
+        world = make(param)
         world.settle(1.0)
+        if depth > 0.0 and i == 0:  # the fruit may not pass through each other: centre distance ≥ both radii + 1 mm
+            r = world.fruits[0].shape.max_radius + world.fruits[1].shape.max_radius + 0.001
+            lo = float(np.sqrt(max(0.0, r * r - depth * depth)))
         g, open_w = _grasp(world, pitch, profile)
         ov, side = finger_overlap(world, 0, 1, g.pose, open_w)
-        tried.append((gap, ov))
-        nxt = max(0.0, gap + (ov - overlap))
-        if abs(ov - overlap) <= TOLERANCE or not np.isfinite(ov) or (gap == 0.0 and nxt == 0.0):
-            return world, g, gap, ov, side, tried
+        tried.append((param, ov))
+        nxt = max(lo, param + (ov - overlap))
+        done = abs(ov - overlap) <= TOLERANCE or not np.isfinite(ov) or (param == lo and nxt == lo)
+        if done or i == MAX_ITER:
+            return world, g, param, ov, side, tried
         world.close()
-        gap = nxt
-    world = World.build(_scenario(base, gap, gripper, stems), seed=seed)
-    world.settle(1.0)
-    g, open_w = _grasp(world, pitch, profile)
-    ov, side = finger_overlap(world, 0, 1, g.pose, open_w)
-    tried.append((gap, ov))
-    return world, g, gap, ov, side, tried
+        param = nxt
+    raise AssertionError("unreachable")  # pragma: no cover
 
 
 def hit_trial(base: str, seed: int, overlap_m: float, gripper: str = "w40", pitch: float = 0.35,
-              profile: str = "naive", stems: str = "scenario") -> dict:
+              profile: str = "naive", stems: str = "scenario", depth: float = 0.0) -> dict:
     """One naive centroid pick of the target past its neighbour at ``overlap_m``; the outcome record."""
     from ..planning import load_profile
     from .hit_phase import secure_lift
     from .loop import FruitRecord, Harvester, HarvestSettings
 
     prof = load_profile(profile)
-    world, g, gap, ov, side, tried = _build(base, seed, overlap_m, gripper, pitch, prof, stems)
+    world, g, gap, ov, side, tried = _build(base, seed, overlap_m, gripper, pitch, prof, stems, depth)
     try:
         fr = world.fruits
         surface_gap = _surface_gap(world)
@@ -131,7 +169,7 @@ def hit_trial(base: str, seed: int, overlap_m: float, gripper: str = "w40", pitc
         before = [x for x in rec.hit_log if x["before_close"]]
         moved = {m["fruit_id"]: m for m in rec.execution.get("measured_contacts", [])}.get(1, {})
         out = {"seed": seed, "overlap_set_mm": 1e3 * overlap_m, "overlap_mm": 1e3 * ov, "side": side,
-               "gap_layout_mm": 1e3 * gap, "surface_gap_mm": 1e3 * surface_gap, "builds": len(tried),
+               "depth_mm": 1e3 * depth, ("lateral_mm" if depth > 0 else "gap_layout_mm"): 1e3 * gap, "surface_gap_mm": 1e3 * surface_gap, "builds": len(tried),
                "target_width_mm": 2e3 * fr[0].shape.max_radius, "neighbour_width_mm": 2e3 * fr[1].shape.max_radius,
                "break_force_n": fr[0].break_force, "gripper": gripper, "stems": stems, "planned": planned, "outcome": rec.outcome,
                "reason": rec.reason, "grasp_roll_changed": bool(rec.plan.get("grasp_roll_changed", False)),
@@ -162,11 +200,17 @@ RATE_KEYS = ("hit_before_close", "held", "mis_capture", "slip", "detached", "in_
 
 
 def summarise(rows: list[dict]) -> dict:
-    """Rates (Wilson 95 %) and medians over the trials of one overlap."""
+    """Rates (Wilson 95 %) and medians over the executed picks of one overlap (``planned``: the share of trials whose
+    pick could be planned; the naive planner still keeps clear of stems, a neighbour's peduncle among them)."""
     from .compare import wilson
 
+    k_plan = sum(1 for r in rows if r.get("planned", True))
+    lo, hi = wilson(k_plan, len(rows))
+    out: dict = {"trials": len(rows), "planned": {"k": k_plan, "rate": k_plan / len(rows) if rows else float("nan"),
+                                                  "ci95": [lo, hi]}}
+    rows = [r for r in rows if r.get("planned", True)]
     n = len(rows)
-    out: dict = {"n": n}
+    out["n"] = n
     for key in RATE_KEYS:
         k = sum(1 for r in rows if r[key])
         lo, hi = wilson(k, n)
@@ -180,7 +224,7 @@ def summarise(rows: list[dict]) -> dict:
     out["surface_gap_mm_median"] = med(r["surface_gap_mm"] for r in rows)
     out["target_displacement_mm_median"] = med(r["target_displacement_mm"] for r in rows)
     out["target_displacement_mm_max"] = max((r["target_displacement_mm"] or 0.0 for r in rows), default=None)
-    out["offset_x_mm_median"] = med(abs(r["grasp_offset_mm"][0]) for r in rows if r["grasp_offset_mm"])
+    out["offset_x_mm_median"] = med(abs(r["grasp_offset_mm"][0]) for r in rows if r.get("grasp_offset_mm"))
     out["neighbour_push_mm_median"] = med(r["neighbour_push_mm"] for r in rows)
     out["peak_force_before_close_n_median"] = med(r["peak_force_before_close_n"] for r in rows if r["hit_before_close"])
     return out
@@ -197,6 +241,9 @@ def register_bench(bench_sub) -> None:
     p.add_argument("--overlaps", type=float, nargs="+", default=list(OVERLAPS_MM),
                    help="finger overlap with the neighbour [mm] (≤ 0: passes clear)")
     p.add_argument("--profile", default="naive", help="planner profile (naive: neighbours not modelled)")
+    p.add_argument("--depth", type=float, default=0.0,
+                   help="hang the neighbour this much nearer the robot than the target [mm] (0: side by side, the "
+                        "layout's truss-mates)")
     p.add_argument("--stems", choices=STEMS, default="scenario",
                    help="stem stiffness: the scenario's ranges, or all stems at the soft / stiff end of them")
     p.add_argument("--json", action="store_true")
@@ -208,6 +255,8 @@ def cmd_hit_curves(args: argparse.Namespace) -> int:
         raise UserError("--trials must be at least 1")
     if any(not (-30.0 <= o <= 30.0) for o in args.overlaps):
         raise UserError("--overlaps must lie in -30 … 30 mm")
+    if not 0.0 <= args.depth <= 60.0:
+        raise UserError("--depth must lie in 0 … 60 mm")
     from ..planning import load_profile
     from ..world import load_scenario
 
@@ -221,35 +270,36 @@ def cmd_hit_curves(args: argparse.Namespace) -> int:
     records = []
     for o, seed in progress(jobs, "hit curves", enabled=not args.json):
         try:
-            records.append(hit_trial(args.scenario, seed, o / 1e3, args.gripper, args.pitch, args.profile, args.stems))
+            records.append(hit_trial(args.scenario, seed, o / 1e3, args.gripper, args.pitch, args.profile, args.stems, args.depth / 1e3))
         except UserError as exc:  # a pair that cannot be hung: recorded, not fatal
             records.append({"seed": seed, "overlap_set_mm": o, "error": str(exc)})
     ok = [r for r in records if "error" not in r]
     curve = [{"overlap_set_mm": o, **summarise([r for r in ok if r["overlap_set_mm"] == o])} for o in args.overlaps]
     pooled = {"hit_before_close": summarise([r for r in ok if r["hit_before_close"] and r["planned"]]),
-              "no_hit_before_close": summarise([r for r in ok if not r["hit_before_close"] and r["planned"]])}
+              "no_hit_before_close": summarise([r for r in ok if not r["hit_before_close"] and r["planned"]])}  # executed
     result = {"machine": f"{platform.machine()} {platform.processor() or ''}".strip(), "scenario": args.scenario,
-              "gripper": args.gripper, "pitch": args.pitch, "profile": args.profile, "stems": args.stems, "trials": args.trials,
+              "gripper": args.gripper, "pitch": args.pitch, "profile": args.profile, "stems": args.stems, "depth_mm": args.depth, "trials": args.trials,
               "first_seed": args.seed, "wall_s": time.perf_counter() - t0, "curve": curve, "pooled": pooled,
               "records": records, "errors": [r for r in records if "error" in r]}
 
     def fmt(d):
-        return f'{d["rate"]:.2f} [{d["ci95"][0]:.2f}, {d["ci95"][1]:.2f}] ({d["k"]})' if d and "rate" in d else "-"
+        ok = d and "rate" in d and d["rate"] == d["rate"]  # NaN: no executed pick
+        return f'{d["rate"]:.2f} [{d["ci95"][0]:.2f}, {d["ci95"][1]:.2f}] ({d["k"]})' if ok else "-"
 
     def num(v):
         return "-" if v is None else f"{v:.1f}"
 
-    rows = [[c["overlap_set_mm"], num(c["overlap_mm_median"]), num(c["surface_gap_mm_median"]), c["n"],
+    rows = [[c["overlap_set_mm"], num(c["overlap_mm_median"]), num(c["surface_gap_mm_median"]), f'{c["n"]}/{c["trials"]}',
              fmt(c["hit_before_close"]), num(c["target_displacement_mm_median"]), num(c["offset_x_mm_median"]),
              fmt(c["held"]), fmt(c["mis_capture"]), fmt(c["slip"]), fmt(c["in_basket"]), fmt(c["secure"]),
              fmt(c["paper_success"])] for c in curve]
-    rows += [[f"pooled: {k.replace('_', ' ')}", num(v["overlap_mm_median"]), num(v["surface_gap_mm_median"]), v["n"],
+    rows += [[f"pooled: {k.replace('_', ' ')}", num(v["overlap_mm_median"]), num(v["surface_gap_mm_median"]), f'{v["n"]}/{v["trials"]}',
               fmt(v["hit_before_close"]), num(v["target_displacement_mm_median"]), num(v["offset_x_mm_median"]),
               fmt(v["held"]), fmt(v["mis_capture"]), fmt(v["slip"]), fmt(v["in_basket"]), fmt(v["secure"]),
               fmt(v["paper_success"])] for k, v in pooled.items()]
     emit(result, args.json, f"hit curves: {args.scenario}, one truss-mate, gripper {args.gripper}, profile "
-         f"{args.profile}, stems {args.stems} (centroid grasp; Wilson 95 %)",
-         ["overlap set mm", "overlap mm (median)", "gap mm (median)", "n", "hit before close", "target moved mm (median)",
+         f"{args.profile}, stems {args.stems}, neighbour {args.depth:g} mm in front (centroid grasp; Wilson 95 %)",
+         ["overlap set mm", "overlap mm (median)", "gap mm (median)", "executed / trials", "hit before close", "target moved mm (median)",
           "|offset x| mm (median)", "both jaws held", "mis-capture", "slip", "in basket", "secure lift",
           "paper criterion"], rows)
     return 0
