@@ -59,3 +59,20 @@ def test_a_finger_that_overlaps_the_neighbour_touches_it_before_the_jaws_close()
     assert push["overlap_mm"] == pytest.approx(4.0, abs=0.5) and push["surface_gap_mm"] < clear["surface_gap_mm"]
     assert push["hit_before_close"] and set(push["hit_phases"]) & {"transit", "approach", "grip"}
     assert push["peak_force_before_close_n"] > 0.0 and not push["paper_success"]  # a hit fails the criterion
+
+
+def test_a_neighbour_hung_in_front_sits_where_asked_and_the_patch_is_undone():
+    from uncle_exec.harvest.hit_curves import _neighbour_at, _scenario
+    from uncle_exec.world import World, scene
+
+    original = scene.place_fruit
+    with _neighbour_at(0.030, 0.035):
+        w = World.build(_scenario("clustered", 0.01, "w40"), seed=4000)
+    try:
+        c0, c1 = w.fruits[0].T_world_fruit[:3, 3], w.fruits[1].T_world_fruit[:3, 3]  # calyces as built
+        assert c0[0] - c1[0] == pytest.approx(0.030, abs=1e-9)  # nearer the robot (−x)
+        assert abs(c1[1] - c0[1]) == pytest.approx(0.035, abs=1e-9)
+        assert w.plant is not None and len(w.fruits) == 2
+    finally:
+        w.close()
+    assert scene.place_fruit is original
