@@ -28,6 +28,8 @@ import numpy as np
 
 from .contact_log import NeighbourTracker, compare_contacts
 from .separate import separate
+from .settle import hold_until_still
+from .transfer import plan_transfer
 from .observe import NULL_OBSERVER, capture_frame
 from .order import targets, unripe_target
 from .records import OUTCOMES, FruitRecord, HarvestResult, HarvestSummary, _f, _summarise, decision_record
@@ -228,6 +230,14 @@ class Harvester:
             return self.attempt(fid, pass_index, order)
         return self._record(rec)
 
+    def _gone(self, fid: int) -> set[int]:
+        """Fruit not to watch for stillness: ``fid`` and every fruit taken, dropped or knocked off so far."""
+        gone = {int(fid)} | {int(e.fruit_id) for e in self.backend.monitor.events
+                             if e.kind in ("knocked_off", "dropped") and e.fruit_id is not None}
+        for r in self.records:
+            gone |= set(r.knocked_off) | ({r.fruit_id} if r.detached else set())
+        return gone
+
     def _decision_params(self):
         """Decision parameters for the gripper in use: the jaw opening w of the clearance filter is the
         gripper's (0.04 m for the paper's), never wider than the default."""
@@ -244,7 +254,7 @@ class Harvester:
 
     def _execute_pick(self, fid: int, grasps: list, observations: dict[int, Any], rec: FruitRecord,
                       timings: dict[str, float]) -> None:
-        from ..planning import PlanFailure, PlanningScene, plan_place
+        from ..planning import PlanFailure, PlanningScene
         from ..planning.trajectory import TrajectoryError, parameterize_segments
 
         world, backend, robot = self.world, self.backend, self.world.robot
@@ -304,8 +314,7 @@ class Harvester:
             events += report.events
             ok = ok and report.ok
         rec.detached = not world.fruit_attached(fid)
-        place = plan_place(PlanningScene(robot, world.T_world_base, list(world.static_obstacle_specs()), world.arm.get_q()),
-                           world.arm.get_q(), world.basket_drop_pose(), self.profile, attached_radius=plan.attached_radius)
+        place, rec.execution["transfer"] = plan_transfer(world, self.profile, scene, plan.attached_radius)
         if isinstance(place, PlanFailure):
             rec.execution["place"] = str(place)
         else:
@@ -313,7 +322,8 @@ class Harvester:
             report = backend.execute(traj_place, phase="place")
             events += report.events
         backend.gripper(robot.gripper_max_width)
-        backend.stop(0.5)  # the arm holds while the fruit falls and the plant settles (still monitored)
+        # the arm holds while the fruit falls and until the plant is still, as the camera sees it (still monitored)
+        rec.execution["settle"] = hold_until_still(self, self._gone(fid))
         tracker.__exit__(None, None, None)
         backend.step_observers.remove(tracker.on_step)
         rec.execution["measured_contacts"] = tracker.measured()

@@ -12,8 +12,11 @@ from __future__ import annotations
 
 import logging
 import time
+from dataclasses import replace
 
 import numpy as np
+
+from .settle import SETTLE, hold_until_still
 
 log = logging.getLogger(__name__)
 
@@ -60,6 +63,7 @@ def separate(h, fid: int, grasp, scene, failure, rec) -> bool:
         backend.stop(float(prof.separation.settle))
         backend.step_observers.remove(tracker.on_step)
     events = list(backend.monitor.events)
+    info["settle"] = hold_until_still(h, h._gone(fid), replace(SETTLE, hold_s=0.0))  # perceive again once still
     backend.target_fruit_id = None
     peak = {m["fruit_id"]: m for m in tracker.measured()}
     moved = {k: float(np.linalg.norm(_centre(world, k) - c)) for k, c in before.items() if world.fruit_attached(k)}

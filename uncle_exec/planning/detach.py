@@ -113,3 +113,33 @@ def waypoint_path(robot, q0: np.ndarray, poses: list[np.ndarray]) -> tuple[np.nd
             return None, f"the arm would jump {jump:.2f} rad at {k}/{len(poses) - 1} of the detach motion"
         qs.append(q)
     return np.array(qs), ""
+
+
+def open_side(T_world_grasp: np.ndarray, centres: np.ndarray, reach: float = 0.08) -> float:
+    """The side of the cluster with more room, along the grasp's jaw axis x: +1 or −1 when the nearest
+    neighbour centre (``centres`` (N, 3), world [m]) within ``reach`` [m] of the grasp centre lies farther
+    on that side (a side without one is open), 0 when no neighbour is within reach."""
+    c = np.asarray(centres, dtype=float).reshape(-1, 3)
+    if not len(c):
+        return 0.0
+    T = np.asarray(T_world_grasp, dtype=float)
+    d = c - T[:3, 3]
+    dist, s = np.linalg.norm(d, axis=1), d @ T[:3, 0]
+    near = dist < reach
+    if not near.any():
+        return 0.0
+    pos = dist[near & (s > 0.0)].min(initial=np.inf)
+    neg = dist[near & (s <= 0.0)].min(initial=np.inf)
+    return 1.0 if pos > neg else -1.0
+
+
+def neighbour_centres(obstacles: list, target_fruit_id: int | None) -> np.ndarray:
+    """(N, 3) world centres [m] of the neighbouring fruit models (kind ``fruit``, not the target): the mean of a
+    hull's vertices, else the shape's pose."""
+    out = []
+    for s in obstacles:
+        if s.kind != "fruit" or s.fruit_id == target_fruit_id:
+            continue
+        local = np.zeros(3) if s.vertices is None or not len(s.vertices) else np.asarray(s.vertices).mean(axis=0)
+        out.append(s.pose[:3, :3] @ local + s.pose[:3, 3])
+    return np.array(out).reshape(-1, 3)

@@ -32,7 +32,7 @@ from ..robot import RobotModel
 from .collision import CheckContext, CheckStats
 from .approach import SCREEN_STEP, grasp_rolls, ordered_variants  # noqa: F401  (grasp_rolls, SCREEN_STEP: API)
 from .compliance import PlannedContact, planned_contacts
-from .detach import end_pose, lift_waypoints, waypoint_path
+from .detach import end_pose, lift_waypoints, neighbour_centres, open_side, waypoint_path
 from .grasp_screen import GripperScreen
 from .limits import path_outside
 from .worlds import OPENING_STEP, _LazyWorlds, _world_for  # noqa: F401  (OPENING_STEP: API)
@@ -173,13 +173,21 @@ def grasp_poses(T_world_grasp: np.ndarray, profile: PlannerProfile, lift_up: flo
     return out
 
 
-def lift_options(poses: dict[str, np.ndarray], profile: PlannerProfile, up: np.ndarray) -> list[dict]:
+def lift_options(poses: dict[str, np.ndarray], profile: PlannerProfile, up: np.ndarray, side: float = 0.0) -> list[dict]:
     """The detach motions to try for base-frame ``poses`` (of :func:`grasp_poses`), in order: dicts with
-    ``sign`` (0 = straight pull), ``lift`` and ``retreat`` (4, 4) and the lift's ``waypoints`` (None for the
-    straight line). ``up``: world +z in the base frame."""
+    ``sign`` (0 = straight pull), ``lift`` and ``retreat`` (4, 4), the lift's ``waypoints`` (None for the
+    straight line) and ``side``. ``up``: world +z in the base frame. With the profile's ``lift_side`` and an
+    open ``side`` (±1 along the jaw axis, :func:`open_side`), the straight pull is tried first with its end
+    moved that far towards the open side (the retreat then goes straight back from there), then as it is."""
     out = []
     for sign in profile.detach.signs():
         if sign == 0.0:
+            if profile.lift_side > 0.0 and side != 0.0:
+                shift = side * profile.lift_side * poses["grasp"][:3, 0]
+                lift, retreat = poses["lift"].copy(), poses["retreat"].copy()
+                lift[:3, 3] += shift
+                retreat[:3, 3] += shift
+                out.append({"sign": 0.0, "lift": lift, "retreat": retreat, "waypoints": None, "side": side})
             out.append({"sign": 0.0, "lift": poses["lift"], "retreat": poses["retreat"], "waypoints": None})
             continue
         lift = end_pose(poses["grasp"], poses["lift"], up, profile.detach, sign)
@@ -268,11 +276,12 @@ def plan_pick(scene: PlanningScene, target_fruit_id: int, grasp, profile: Planne
     # screened gripper-only first so that blocked variants cost no IK: hard neighbours, then compliant ones
     tried: list[tuple[str, tuple]] = []
     screened_out: list[tuple[str, tuple]] = []
+    centres = neighbour_centres(scene.obstacles, target_fruit_id) if profile.lift_side > 0.0 else np.zeros((0, 3))
     q_pre, used, seed_pool = None, 0, []
     for used, (w, _) in enumerate(worlds):
         got = _search_grasp_side(robot, w, T_grasp, T_bw, q_start, profile, ctxs, held, stats, timings,
                                  tried, screened_out, c_start, target_fruit_id,
-                                 measure=measure[0][0] if used else None, seed_pool=seed_pool)
+                                 measure=measure[0][0] if used else None, seed_pool=seed_pool, centres=centres)
         if isinstance(got, PlanFailure):
             return fail(got.stage, got.reason, got.detail)
         if got is not None:
@@ -340,7 +349,7 @@ def _over_budget(contacts, profile: PlannerProfile) -> str:
 
 
 def _search_grasp_side(robot, world, T_grasp, T_bw, q_start, profile, ctxs, held, stats, timings, tried,
-                       screened_out, c_start, target_fruit_id, measure, seed_pool: list):
+                       screened_out, c_start, target_fruit_id, measure, seed_pool: list, centres=()):
     """Try the grasp variants in ``world`` (best first); (q_pre, segments, T_world_grasp), None when none
     fits, or a :class:`PlanFailure` when the budget ran out. In a softened world, ``measure`` is the world of
     the hard models (same fingers): each fitting variant's contact is measured on it and must keep the
@@ -362,7 +371,8 @@ def _search_grasp_side(robot, world, T_grasp, T_bw, q_start, profile, ctxs, held
         if var.tilted and mine and not screened_out and not any(g[1] in COLLISION_REASONS for _, g in mine):
             break  # tilts are for tight spots: an out-of-reach or joint-limited grasp stays one when tilted
         poses = {k: T_bw @ v for k, v in grasp_poses(var.T_world, profile, getattr(var, "lift_up", None)).items()}
-        poses["_lifts"] = lift_options(poses, profile, T_bw[:3, :3] @ np.array([0.0, 0.0, 1.0]))
+        side = open_side(var.T_world, centres) if profile.lift_side > 0.0 else 0.0
+        poses["_lifts"] = lift_options(poses, profile, T_bw[:3, :3] @ np.array([0.0, 0.0, 1.0]), side)
         got = _grasp_side(robot, world, poses, q_start, profile, ctxs["transit"], ctxs["approach"], ctxs["lift"],
                           stats, timings, diagnose=True, seed_pool=seed_pool)
         if len(got) == 2:  # (q_pre, segments); failures are (stage, reason, detail)
@@ -427,7 +437,8 @@ def _grasp_side(robot, world, poses, q_start, profile, ctx_transit, ctx_approach
                                                     "retreat", ctx_held, profile, stats, timings, diagnose)
         if len(retreat) != 3:
             segs["lift"], segs["retreat"] = lift[0], retreat[0]
-            segs["_detach"] = "pull" if opt["sign"] == 0.0 else f"{profile.detach.motion}{opt['sign']:+.0f}"
+            segs["_detach"] = (f"pull_side{opt['side']:+.0f}" if opt.get("side") else "pull") if opt["sign"] == 0.0 \
+                else f"{profile.detach.motion}{opt['sign']:+.0f}"
             break
         failure = failure or retreat
         if _cpu() - c_start > profile.time_budget:

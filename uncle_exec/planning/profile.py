@@ -133,6 +133,9 @@ class PlannerProfile(StrictModel):
         standoff: pre-grasp distance back along the approach axis [m].
         lift_back: detach pull back along −approach [m]; lift_up: and upwards (+z world) [m].
         retreat: further move back along −approach after the lift [m].
+        lift_side: the detach pull's end moved this far [m] along the jaw axis towards the side of the cluster
+            with more room (the farther nearest neighbour; :func:`.pick.open_side`), tried before the pull as it
+            is; 0 = never.
         cartesian_step: spacing of IK waypoints on the straight Cartesian approach / lift [m].
         pregrasp_opening: the jaw opens to the grasp width plus this [m] (capped at the maximum) for the
             approach; the planner models the fingers at that opening.
@@ -172,6 +175,7 @@ class PlannerProfile(StrictModel):
     lift_back: float = Field(0.04, ge=0.0, le=0.3)
     lift_up: float = Field(0.02, ge=0.0, le=0.3)
     retreat: float = Field(0.08, ge=0.0, le=0.5)
+    lift_side: float = Field(0.0, ge=0.0, le=0.1)
     cartesian_step: float = Field(0.005, gt=0.0, le=0.05)
     pregrasp_opening: float = Field(0.010, ge=0.0, le=0.1)
     approach_rolls: list[float] = Field(default_factory=list)
