@@ -26,12 +26,17 @@ max_jaw_vertical: 0.5    # |jaw axis . z| limit for rolled / tilted grasps (thet
 approach_tilts: [0.25, 0.5]  # rad: unused here (approach_search replaces the fixed tilts)
 min_approach_dot: 0.7    # tilted approach . given approach (theta_dot, ~45 deg)
 approach_search:
-  polar: [0.4, 0.795]      # rad from the given approach; 0.795 = acos(0.7), the cone's edge
-  azimuths: 6              # directions per ring
-  rolls: [0.0, 3.14159265, 0.5, 3.64159265, -0.5, 2.64159265]  # rad about each new approach (with the twin turned by pi)
-  depths: [0.0, -0.006]    # m along the approach: at the centre, or 6 mm shallower (fingers on the front half)
+  # Measured (bench plan, 8 seeds, ground-truth clouds): 2 rings x 6 azimuths, depths 0/-6 mm, rolls 0/+-0.5 rad and
+  # 6 IKs planned 52 of 64 dense_cluster picks (11 around hard neighbours); the blocked ones were screened out with
+  # room left in the cone and the roll. 3 rings x 12 azimuths, a 12 mm shallower grasp, the roll at the filter's
+  # edge (+-pi/6: |x.z| = 0.5) and 12 IKs: 59 of 64 (18 hard), greenhouse 37 -> 40 of 40, clustered 46 -> 47 of 48
+  # (compliant plans 26 -> 17), CPU median / p95 per dense pick 56 / 185 -> 66 / 155 ms.
+  polar: [0.25, 0.5, 0.795]  # rad from the given approach; 0.795 = acos(0.7), the cone's edge
+  azimuths: 12             # directions per ring
+  rolls: [0.0, 3.14159265, 0.5236, 3.66519143, -0.5236, 2.61799388]  # rad about each new approach (+-pi/6, the twin turned by pi)
+  depths: [0.0, -0.006, -0.012]  # m along the approach: at the centre, or 6 / 12 mm shallower (fingers on the front half)
   lift_ups: [0.0]          # m rise of the detach pull of a searched candidate: straight back along its approach (passes under truss arms)
-  max_candidates: 6        # IK attempts for the best-ranked candidates
+  max_candidates: 12       # IK attempts for the best-ranked candidates
   rank_cap: 0.005          # m: clearances ranked up to this
 compliant:
   max_displacement: 0.010  # m: contact budget (a neighbour is pushed at most this far)
