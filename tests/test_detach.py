@@ -85,3 +85,27 @@ def test_planned_bend_twist_pick(robot):
     straight = plan_pick(scene, 0, g, "fruit_aware")
     assert isinstance(straight, PickPlan) and straight.detach == "pull"
     assert _angle((T_WB @ robot.fk(straight.q_grasp))[:3, :3], (T_WB @ robot.fk(straight.q_lift))[:3, :3]) < 2e-3
+
+
+def test_open_side_and_the_sideways_pull_by_hand():
+    from uncle_exec.planning.detach import open_side
+    from uncle_exec.planning.pick import lift_options
+
+    T = np.eye(4)
+    T[:3, :3] = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])  # jaw x = world y, approach z = world x
+    T[:3, 3] = (0.45, 0.0, 1.0)
+    near_minus = np.array([[0.45, -0.040, 1.0], [0.45, 0.055, 1.0]])  # 40 mm on the -jaw side, 55 mm on the +jaw side
+    assert open_side(T, near_minus) == 1.0
+    assert open_side(T, near_minus * [1, -1, 1]) == -1.0
+    assert open_side(T, near_minus[:1]) == 1.0  # the side without a neighbour is open
+    assert open_side(T, near_minus + [0.0, 0.0, 0.5]) == 0.0  # none within reach
+    assert open_side(T, np.zeros((0, 3))) == 0.0
+    prof = load_profile("fruit_aware").model_copy(update={"lift_side": 0.02})
+    poses = grasp_poses(T, prof)
+    opts = lift_options(poses, prof, UP, side=1.0)
+    assert len(opts) == 2 and opts[0]["side"] == 1.0 and "side" not in opts[1]
+    assert np.allclose(opts[0]["lift"][:3, 3] - poses["lift"][:3, 3], [0.0, 0.02, 0.0])  # 20 mm along +jaw (world y)
+    assert np.allclose(opts[0]["retreat"][:3, 3] - opts[0]["lift"][:3, 3], poses["retreat"][:3, 3] - poses["lift"][:3, 3])
+    assert np.allclose(opts[1]["lift"], poses["lift"])  # then the pull as it is
+    assert len(lift_options(poses, prof, UP, side=0.0)) == 1
+    assert len(lift_options(poses, load_profile("fruit_aware"), UP, side=1.0)) == 1  # lift_side 0: never sideways
