@@ -18,6 +18,10 @@ obstacle_representation: hull  # rounded convex hull of the cloud
 standoff: 0.07           # m pre-grasp distance along -approach (finger tips 15 mm past the TCP + 25 mm fruit radius + 30 mm)
 lift_back: 0.04          # m detach pull along -approach
 lift_up: 0.02            # m and upwards
+lift_side: 0.02          # m: the pull's end moved along the jaw axis towards the side of the cluster with more room
+                         # (planning/detach.py open_side). Measured: the 3 first picks of clustered seeds 1002-1004 that
+                         # hit a truss-mate with a finger in the lift (the truss springs back when the fruit comes free
+                         # and its other fruit swing into the space it left) hit none with 20 or 30 mm, all 3 in the basket
 retreat: 0.08            # m further back after the lift
 cartesian_step: 0.005    # m between IK waypoints on straight Cartesian moves
 pregrasp_opening: 0.010  # m: jaw opened to grasp width + this for the approach

@@ -108,4 +108,4 @@ def test_open_side_and_the_sideways_pull_by_hand():
     assert np.allclose(opts[0]["retreat"][:3, 3] - opts[0]["lift"][:3, 3], poses["retreat"][:3, 3] - poses["lift"][:3, 3])
     assert np.allclose(opts[1]["lift"], poses["lift"])  # then the pull as it is
     assert len(lift_options(poses, prof, UP, side=0.0)) == 1
-    assert len(lift_options(poses, load_profile("fruit_aware"), UP, side=1.0)) == 1  # lift_side 0: never sideways
+    assert len(lift_options(poses, prof.model_copy(update={"lift_side": 0.0}), UP, side=1.0)) == 1  # lift_side 0: never sideways

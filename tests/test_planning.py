@@ -25,9 +25,11 @@ def test_shipped_profiles_validate_and_differ_only_in_fruit():
     assert not fa.models_kind("leaf")
     a, b = st.model_dump(), nv.model_dump()
     assert {k for k in a if a[k] != b[k]} == {"name", "obstacles"}
-    # fruit_aware = the strict profile + the approach search + compliant neighbours + the separation move
+    # fruit_aware = the strict profile + the approach search + compliant neighbours + the separation move + the
+    # detach pull towards the open side of the cluster
     c = fa.model_dump()
-    assert {k for k in a if a[k] != c[k]} == {"name", "approach_search", "compliant", "separation"}
+    assert {k for k in a if a[k] != c[k]} == {"name", "approach_search", "compliant", "separation", "lift_side"}
+    assert st.lift_side == nv.lift_side == 0.0 < fa.lift_side
     assert st.approach_search is None and st.compliant is None and nv.compliant is None
     assert st.separation is None and nv.separation is None and fa.separation is not None
     assert fa.compliant.max_displacement <= 0.010 and fa.compliant.plan_depth <= fa.compliant.max_displacement
