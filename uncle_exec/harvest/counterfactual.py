@@ -101,6 +101,8 @@ def counterfactual_pick(harvester: Any, fid: int, grasps: list, observations: di
     """
     t0 = time.perf_counter()
     snap = WorldSnapshot.take(harvester.world, harvester.backend)
+    # the pick's hold until still perceives (harvest/settle.py): its noise draws and last frame are the copy's too
+    rng_state, reuse = harvester.rng.bit_generator.state, getattr(harvester, "_reuse", None)
     try:
         harvester._execute_pick(fid, grasps, observations, rec, {})
     except Exception as exc:  # noqa: BLE001 - a failing counterfactual is recorded, never ends the harvest
@@ -108,6 +110,7 @@ def counterfactual_pick(harvester: Any, fid: int, grasps: list, observations: di
     finally:
         snap.restore()
         snap.close()
+        harvester.rng.bit_generator.state, harvester._reuse = rng_state, reuse
     return {"outcome": rec.outcome, "reason": rec.reason, "obstacle_hits": list(rec.obstacle_hits),
             "damage": bool(rec.damage), "in_basket": bool(rec.in_basket), "seconds": time.perf_counter() - t0}
 
