@@ -102,11 +102,15 @@ class Harvester:
 
     def __post_init__(self) -> None:
         from ..execution.pybullet_backend import PyBulletBackend
+        from ..planning.edge_checker import warm_up
         from ..planning.profile import load_profile
 
         if self.neighbour_clouds not in NEIGHBOUR_SOURCES:
             raise ValueError(f"neighbour_clouds must be one of {NEIGHBOUR_SOURCES}, got {self.neighbour_clouds!r}")
         self.profile = load_profile(self.settings.profile)
+        # the checker's compiled kernels are loaded before the first query, not inside its CPU budget (measured: the
+        # first pick of a fresh process ran out of its 1 s budget on loaded cores, "pregrasp: timeout")
+        warm_up()
         self.backend = PyBulletBackend(self.world)
         self.observer = self.observer or NULL_OBSERVER
         self.backend.step_observers.append(self.observer.on_step)
