@@ -42,23 +42,28 @@ def test_blocking_neighbour_is_the_one_the_failure_names_else_the_nearest():
     assert blocking_neighbour([_fruit(7, [0.4, 0, 0.9])], 7, np.zeros(3)) is None
 
 
+SEED, T = 5, 5
+"""A dense_cluster layout and fruit whose approach no variant fits, even with compliant neighbours (its neighbours lie
+2-2.6 mm away on both sides of the jaw axis)."""
+
+
 @pytest.mark.slow
 def test_dense_cluster_push_is_planned_where_no_pick_fits_and_keeps_off_hard_obstacles(robot):
-    """dense_cluster seed 6, fruit 0 (its approach blocked even with compliant neighbours): the separation move
+    """dense_cluster seed 5, fruit 5 (its approach blocked even with compliant neighbours): the separation move
     is planned; its TCP ends the sweep ``push`` along the push direction from where it came in (FK, independent
     of the planner), and a PyBullet re-check (1 mm TCP steps, closed gripper) of the pushing segments touches no
     gutter, stem or truss except the pushed neighbour's own peduncle, and the transit touches nothing."""
     from uncle_exec.world.scene import World
 
     prof = load_profile("fruit_aware")
-    world = World.build("dense_cluster", seed=6)
+    world = World.build("dense_cluster", seed=SEED)
     try:
-        scene = scene_from_world(world, prof, np.random.default_rng(6), q_start=robot.q_ready)
-        f = world.fruits[0]
-        g = centroid_grasp(fruit_centre(world, 0), world.T_world_base, 2.0 * f.shape.max_radius, 0.35)
-        fail = plan_pick(scene, 0, g, prof)
+        scene = scene_from_world(world, prof, np.random.default_rng(SEED), q_start=robot.q_ready)
+        f = world.fruits[T]
+        g = centroid_grasp(fruit_centre(world, T), world.T_world_base, 2.0 * f.shape.max_radius, 0.35)
+        fail = plan_pick(scene, T, g, prof)
         assert isinstance(fail, PlanFailure) and fail.stage == "approach"
-        sep = plan_separation(scene, 0, g, fail, prof)
+        sep = plan_separation(scene, T, g, fail, prof)
         assert not isinstance(sep, PlanFailure), str(sep)
         assert [s.name for s in sep.segments] == ["sep_transit", "sep_in", "sep_push", "sep_out", "sep_return"]
         assert np.allclose(sep.segments[-1].q[-1], robot.q_ready)  # back where it started
@@ -85,7 +90,7 @@ def test_dense_cluster_push_is_planned_where_no_pick_fits_and_keeps_off_hard_obs
 
 @pytest.mark.slow
 def test_harvest_separation_step_pushes_the_neighbour_and_records_its_numbers(robot):
-    """The harvest's separation step on dense_cluster seed 6, fruit 0 (truth neighbour models): the push is
+    """The harvest's separation step on dense_cluster seed 5, fruit 5 (truth neighbour models): the push is
     planned and executed in PyBullet, the record says ``separated`` with the pushed neighbour, which the
     closed gripper touched and moved while pushing (the simulation, not the plan, says how far, and where it
     came to rest); a second call for the same fruit does nothing (one push per fruit)."""
@@ -95,22 +100,22 @@ def test_harvest_separation_step_pushes_the_neighbour_and_records_its_numbers(ro
     from uncle_exec.planning import PlanningScene
     from uncle_exec.world.scene import World
 
-    world = World.build("dense_cluster", seed=6)
+    world = World.build("dense_cluster", seed=SEED)
     try:
         world.settle(1.0)
         h = Harvester(world, HarvestSettings(profile="fruit_aware"), np.random.default_rng(0), None, "truth")
-        scene = PlanningScene(world.robot, world.T_world_base, h._obstacles(0, {}), world.arm.get_q())
-        f = world.fruits[0]
-        g = centroid_grasp(fruit_centre(world, 0), world.T_world_base, 2.0 * f.shape.max_radius, 0.35)
-        fail = plan_pick(scene, 0, g, h.profile)
+        scene = PlanningScene(world.robot, world.T_world_base, h._obstacles(T, {}), world.arm.get_q())
+        f = world.fruits[T]
+        g = centroid_grasp(fruit_centre(world, T), world.T_world_base, 2.0 * f.shape.max_radius, 0.35)
+        fail = plan_pick(scene, T, g, h.profile)
         assert isinstance(fail, PlanFailure)
-        rec = FruitRecord(0, 0, 0, "plan_failed", "", attempted=True)
-        assert separate(h, 0, g, scene, fail, rec), rec.execution
+        rec = FruitRecord(T, 0, 0, "plan_failed", "", attempted=True)
+        assert separate(h, T, g, scene, fail, rec), rec.execution
         sep = rec.execution["separation"]
         assert rec.outcome == "separated" and sep["status"] == "ok" and sep["executed"]
-        assert sep["neighbour"] != 0 and sep["neighbour"] in rec.obstacle_hits
+        assert sep["neighbour"] != T and sep["neighbour"] in rec.obstacle_hits
         assert sep["neighbour_peak_m"] > 0.002 and sep["neighbour_force_n"] > 0.0
-        assert {"gap_before_m", "gap_after_m", "target_moved_m", "planning_s"} <= set(sep)
-        assert not separate(h, 0, g, scene, fail, FruitRecord(0, 0, 0, "plan_failed", ""))
+        assert {"gap_before_m", "gap_after_m", "target_moved_m", "planning_s", "settle"} <= set(sep)
+        assert not separate(h, T, g, scene, fail, FruitRecord(T, 0, 0, "plan_failed", ""))
     finally:
         world.close()
