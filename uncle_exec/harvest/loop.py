@@ -29,6 +29,8 @@ import numpy as np
 from .contact_log import NeighbourTracker, compare_contacts
 from .hit_phase import hit_log, hit_phases, hits_before_close
 from .separate import separate
+from .settle import hold_until_still
+from .transfer import plan_transfer
 from .observe import NULL_OBSERVER, capture_frame
 from .order import targets, unripe_target
 from .records import OUTCOMES, FruitRecord, HarvestResult, HarvestSummary, _f, _summarise, decision_record
@@ -101,11 +103,15 @@ class Harvester:
 
     def __post_init__(self) -> None:
         from ..execution.pybullet_backend import PyBulletBackend
+        from ..planning.edge_checker import warm_up
         from ..planning.profile import load_profile
 
         if self.neighbour_clouds not in NEIGHBOUR_SOURCES:
             raise ValueError(f"neighbour_clouds must be one of {NEIGHBOUR_SOURCES}, got {self.neighbour_clouds!r}")
         self.profile = load_profile(self.settings.profile)
+        # the checker's compiled kernels are loaded before the first query, not inside its CPU budget (measured: the
+        # first pick of a fresh process ran out of its 1 s budget on loaded cores, "pregrasp: timeout")
+        warm_up()
         self.backend = PyBulletBackend(self.world)
         self.observer = self.observer or NULL_OBSERVER
         self.backend.step_observers.append(self.observer.on_step)
@@ -229,6 +235,14 @@ class Harvester:
             return self.attempt(fid, pass_index, order)
         return self._record(rec)
 
+    def _gone(self, fid: int) -> set[int]:
+        """Fruit not to watch for stillness: ``fid`` and every fruit taken, dropped or knocked off so far."""
+        gone = {int(fid)} | {int(e.fruit_id) for e in self.backend.monitor.events
+                             if e.kind in ("knocked_off", "dropped") and e.fruit_id is not None}
+        for r in self.records:
+            gone |= set(r.knocked_off) | ({r.fruit_id} if r.detached else set())
+        return gone
+
     def _decision_params(self):
         """Decision parameters for the gripper in use: the jaw opening w of the clearance filter is the
         gripper's (0.04 m for the paper's), never wider than the default."""
@@ -245,7 +259,7 @@ class Harvester:
 
     def _execute_pick(self, fid: int, grasps: list, observations: dict[int, Any], rec: FruitRecord,
                       timings: dict[str, float]) -> None:
-        from ..planning import PlanFailure, PlanningScene, plan_place
+        from ..planning import PlanFailure, PlanningScene
         from ..planning.trajectory import TrajectoryError, parameterize_segments
 
         world, backend, robot = self.world, self.backend, self.world.robot
@@ -306,8 +320,7 @@ class Harvester:
             events += report.events
             ok = ok and report.ok
         rec.detached = not world.fruit_attached(fid)
-        place = plan_place(PlanningScene(robot, world.T_world_base, list(world.static_obstacle_specs()), world.arm.get_q()),
-                           world.arm.get_q(), world.basket_drop_pose(), self.profile, attached_radius=plan.attached_radius)
+        place, rec.execution["transfer"] = plan_transfer(world, self.profile, scene, plan.attached_radius)
         if isinstance(place, PlanFailure):
             rec.execution["place"] = str(place)
         else:
@@ -315,7 +328,8 @@ class Harvester:
             report = backend.execute(traj_place, phase="place")
             events += report.events
         backend.gripper(robot.gripper_max_width)
-        backend.stop(0.5)  # the arm holds while the fruit falls and the plant settles (still monitored)
+        # the arm holds while the fruit falls and until the plant is still, as the camera sees it (still monitored)
+        rec.execution["settle"] = hold_until_still(self, self._gone(fid))
         tracker.__exit__(None, None, None)
         backend.step_observers.remove(tracker.on_step)
         rec.execution["measured_contacts"] = tracker.measured()
