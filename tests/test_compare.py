@@ -33,7 +33,7 @@ def test_aggregate_pools_attempts_per_arm_and_skips_errors():
 @pytest.mark.slow
 def test_small_compare_runs_every_arm_and_resumes(tmp_path, capsys):
     out = tmp_path / "cmp"
-    args = ["compare", "fruit-aware", "--trials", "1", "--out", str(out), "--json"]
+    args = ["compare", "fruit-aware", "--trials", "1", "--workers", "2", "--out", str(out), "--json"]
     assert main(args) == 0
     first = json.loads(capsys.readouterr().out)
     lines = (out / "compare.jsonl").read_text().splitlines()
