@@ -28,22 +28,32 @@ def _run(argv):
 TINY = "n_train: 24\nn_val: 4\nbatch_size: 4\ncheckpoint_every: 2\nval_every: 2\nloss_points: 256\nthreads: 1\n"
 
 
-def test_train_is_reproducible_and_resumable(tmp_path, monkeypatch, capsys):
+@pytest.fixture()
+def tiny_config(tmp_path, monkeypatch):
+    """Write a tiny training config (``TINY`` plus ``extra`` YAML lines) to ``tmp_path/name`` and return its path;
+    the run's data cache lives in ``tmp_path``, and torch's thread count (training sets it) is restored afterwards."""
     monkeypatch.setenv("UNCLE_EXEC_CACHE", str(tmp_path / "cache"))
-    cfg = tmp_path / "tiny.yaml"
-    cfg.write_text(TINY)
     threads = torch.get_num_threads()
-    try:
-        assert _run(["completion", "train", "--config", str(cfg), "--steps", "4", "--out", str(tmp_path / "a"), "--json"]) == 0
-        full = json.loads(capsys.readouterr().out)
-        assert _run(["completion", "train", "--config", str(cfg), "--steps", "2", "--out", str(tmp_path / "b"), "--json"]) == 0
-        capsys.readouterr()
-        # continue b's run from its step-2 checkpoint up to 4 steps
-        assert _run(["completion", "train", "--config", str(cfg), "--steps", "4", "--out", str(tmp_path / "b"),
-                     "--resume", "--json"]) == 0
-        resumed = json.loads(capsys.readouterr().out)
-    finally:
-        torch.set_num_threads(threads)
+
+    def write(extra: str = "", name: str = "tiny.yaml"):
+        cfg = tmp_path / name
+        cfg.write_text(TINY + extra)
+        return cfg
+
+    yield write
+    torch.set_num_threads(threads)
+
+
+def test_train_is_reproducible_and_resumable(tmp_path, tiny_config, capsys):
+    cfg = tiny_config()
+    assert _run(["completion", "train", "--config", str(cfg), "--steps", "4", "--out", str(tmp_path / "a"), "--json"]) == 0
+    full = json.loads(capsys.readouterr().out)
+    assert _run(["completion", "train", "--config", str(cfg), "--steps", "2", "--out", str(tmp_path / "b"), "--json"]) == 0
+    capsys.readouterr()
+    # continue b's run from its step-2 checkpoint up to 4 steps
+    assert _run(["completion", "train", "--config", str(cfg), "--steps", "4", "--out", str(tmp_path / "b"),
+                 "--resume", "--json"]) == 0
+    resumed = json.loads(capsys.readouterr().out)
     assert full["steps"] == resumed["steps"] == 4
     wa = torch.load(tmp_path / "a" / "completion_pcn.pt", weights_only=True)["model"]
     wb = torch.load(tmp_path / "b" / "completion_pcn.pt", weights_only=True)["model"]
@@ -52,12 +62,10 @@ def test_train_is_reproducible_and_resumable(tmp_path, monkeypatch, capsys):
     assert full["val_cd_mm"] == pytest.approx(resumed["val_cd_mm"], rel=1e-4)
 
 
-def test_resume_without_checkpoint_is_a_user_error(tmp_path, monkeypatch):
+def test_resume_without_checkpoint_is_a_user_error(tmp_path, tiny_config):
     from uncle_exec.errors import UserError
 
-    monkeypatch.setenv("UNCLE_EXEC_CACHE", str(tmp_path / "cache"))
-    cfg = tmp_path / "tiny.yaml"
-    cfg.write_text(TINY)
+    cfg = tiny_config()
     with pytest.raises(UserError, match="no checkpoint"):
         _run(["completion", "train", "--config", str(cfg), "--out", str(tmp_path / "x"), "--resume"])
     bad = tmp_path / "bad.yaml"
@@ -118,49 +126,36 @@ def test_plateau_rule_on_hand_made_curves():
     assert not plateaued(curve([1.3, 1.3, 1.3, 1.3]), TrainConfig(plateau_min_step=1000, plateau_evals=4))  # nothing before
 
 
-def test_train_stops_on_a_plateau_and_a_resume_stays_stopped(tmp_path, monkeypatch, capsys):
-    monkeypatch.setenv("UNCLE_EXEC_CACHE", str(tmp_path / "cache"))
-    cfg = tmp_path / "plateau.yaml"
+def test_train_stops_on_a_plateau_and_a_resume_stays_stopped(tmp_path, tiny_config, capsys):
     # a 99 % improvement per validation is never reached: the run stops at the second validation (step 4)
-    cfg.write_text(TINY + "plateau_min_step: 2\nplateau_evals: 1\nplateau_rel: 0.99\n")
-    threads = torch.get_num_threads()
-    try:
-        assert _run(["completion", "train", "--config", str(cfg), "--steps", "10", "--out", str(tmp_path / "p"), "--json"]) == 0
-        first = json.loads(capsys.readouterr().out)
-        assert _run(["completion", "train", "--config", str(cfg), "--steps", "10", "--out", str(tmp_path / "p"),
-                     "--resume", "--json"]) == 0
-        again = json.loads(capsys.readouterr().out)
-    finally:
-        torch.set_num_threads(threads)
+    cfg = tiny_config("plateau_min_step: 2\nplateau_evals: 1\nplateau_rel: 0.99\n", name="plateau.yaml")
+    assert _run(["completion", "train", "--config", str(cfg), "--steps", "10", "--out", str(tmp_path / "p"), "--json"]) == 0
+    first = json.loads(capsys.readouterr().out)
+    assert _run(["completion", "train", "--config", str(cfg), "--steps", "10", "--out", str(tmp_path / "p"),
+                 "--resume", "--json"]) == 0
+    again = json.loads(capsys.readouterr().out)
     assert first["steps"] == again["steps"] == 4
     meta = torch.load(tmp_path / "p" / "completion_pcn.pt", weights_only=True)["meta"]
     assert meta["stopped"] == "plateau" and [h["step"] for h in meta["history"]] == [2, 4]
 
 
-def test_warm_start_records_its_init_and_resumes(tmp_path, monkeypatch, capsys):
+def test_warm_start_records_its_init_and_resumes(tmp_path, tiny_config, capsys):
     import hashlib
 
     from uncle_exec.errors import UserError
 
-    monkeypatch.setenv("UNCLE_EXEC_CACHE", str(tmp_path / "cache"))
-    cfg = tmp_path / "tiny.yaml"
-    cfg.write_text(TINY)
-    threads = torch.get_num_threads()
-    try:
-        assert _run(["completion", "train", "--config", str(cfg), "--steps", "2", "--out", str(tmp_path / "a"), "--json"]) == 0
-        init = tmp_path / "a" / "completion_pcn.pt"
-        w = ["completion", "train", "--config", str(cfg), "--init", str(init), "--out", str(tmp_path / "w"), "--json"]
-        assert _run(w + ["--steps", "2"]) == 0
-        assert _run(w + ["--steps", "4", "--resume"]) == 0  # the resumed run keeps its init (same config)
-        capsys.readouterr()
-        with pytest.raises(UserError, match="not found"):
-            _run(["completion", "train", "--config", str(cfg), "--init", str(tmp_path / "none.pt"), "--out", str(tmp_path / "x")])
-        other = tmp_path / "other.yaml"
-        other.write_text(TINY + "net: {feat: 64, hidden: 64, n_coarse: 16, grid: 4, n_input: 128}\n")
-        with pytest.raises(UserError, match="another network"):
-            _run(["completion", "train", "--config", str(other), "--init", str(init), "--out", str(tmp_path / "y")])
-    finally:
-        torch.set_num_threads(threads)
+    cfg = tiny_config()
+    assert _run(["completion", "train", "--config", str(cfg), "--steps", "2", "--out", str(tmp_path / "a"), "--json"]) == 0
+    init = tmp_path / "a" / "completion_pcn.pt"
+    w = ["completion", "train", "--config", str(cfg), "--init", str(init), "--out", str(tmp_path / "w"), "--json"]
+    assert _run(w + ["--steps", "2"]) == 0
+    assert _run(w + ["--steps", "4", "--resume"]) == 0  # the resumed run keeps its init (same config)
+    capsys.readouterr()
+    with pytest.raises(UserError, match="not found"):
+        _run(["completion", "train", "--config", str(cfg), "--init", str(tmp_path / "none.pt"), "--out", str(tmp_path / "x")])
+    other = tiny_config("net: {feat: 64, hidden: 64, n_coarse: 16, grid: 4, n_input: 128}\n", name="other.yaml")
+    with pytest.raises(UserError, match="another network"):
+        _run(["completion", "train", "--config", str(other), "--init", str(init), "--out", str(tmp_path / "y")])
     meta = torch.load(tmp_path / "w" / "completion_pcn.pt", weights_only=True)["meta"]
     assert meta["steps"] == 4
     assert meta["train_config"]["init_sha256"] == hashlib.sha256(init.read_bytes()).hexdigest()
