@@ -8,7 +8,11 @@ import pytest
 
 from uncle_exec.cli import main
 from uncle_exec.world import World, load_scenario
-from uncle_exec.world.plant import cantilever_stiffness, joint_matrices
+from scipy.spatial.transform import Rotation
+
+from uncle_exec.world.decay import free_decay
+from uncle_exec.world.plant import (cantilever_stiffness, gravity_stiffness, joint_stiffness, left_jacobian_inv_T,
+                                    modal_damping, rest_stiffening)
 from uncle_exec.world.probe import centroid, pendulum_bounds, probe_fruit, spring_model
 
 
@@ -24,9 +28,90 @@ def single(seed: int, gravity: float = 9.81) -> World:
 def test_cantilever_stiffness_by_hand():
     # d = 2 mm, E = 50 MPa, L = 40 mm: I = pi 2e-3^4 / 64 = 7.854e-13 m^4, k = 3 E I / L^3 = 1.8408 N/m
     assert cantilever_stiffness(5e7, 2e-3, 0.04) == pytest.approx(1.8408, rel=1e-4)
-    K, C = joint_matrices(2.0, 0.5, np.array([0.0, 0.0, 3.0]), 0.1, 4.0, 1.0)
-    np.testing.assert_allclose(np.diag(K), [2.0, 2.0, 0.5])
-    np.testing.assert_allclose(np.diag(C), [2 * 0.1 * np.sqrt(8.0)] * 2 + [2 * 0.1 * np.sqrt(0.5)])
+    K = joint_stiffness(2.0, 0.5, np.array([0.0, 0.0, 3.0]))
+    np.testing.assert_allclose(K, np.diag([2.0, 2.0, 0.5]))
+    # diagonal K and M: each axis gets c = 2 zeta sqrt(k m)
+    C = modal_damping(K, np.diag([4.0, 4.0, 1.0]), 0.1)
+    np.testing.assert_allclose(C, np.diag([2 * 0.1 * np.sqrt(8.0)] * 2 + [2 * 0.1 * np.sqrt(0.5)]), atol=1e-12)
+
+
+def test_modal_damping_gives_every_mode_the_stated_ratio():
+    """Coupled K, M: the damped eigenvalues of M x'' + C x' + K x = 0 all have the damping ratio zeta."""
+    rng = np.random.default_rng(3)
+    A, B = rng.normal(size=(3, 3)), rng.normal(size=(3, 3))
+    K, M = A @ A.T + 0.5 * np.eye(3), B @ B.T + 0.2 * np.eye(3)
+    C = modal_damping(K, M, 0.15)
+    Mi = np.linalg.inv(M)
+    lam = np.linalg.eigvals(np.block([[np.zeros((3, 3)), np.eye(3)], [-Mi @ K, -Mi @ C]]))
+    np.testing.assert_allclose(-lam.real / np.abs(lam), 0.15, rtol=1e-6)
+
+
+def test_gravity_stiffness_of_a_hanging_and_a_standing_mass():
+    g, m, h = 9.81, 0.02, 0.05
+    np.testing.assert_allclose(gravity_stiffness(np.array([[0.0, 0.0, -h]]), np.array([m]), g),
+                               m * g * h * np.diag([1.0, 1.0, 0.0]), atol=1e-15)
+    np.testing.assert_allclose(gravity_stiffness(np.array([[0.0, 0.0, h]]), np.array([m]), g),
+                               -m * g * h * np.diag([1.0, 1.0, 0.0]), atol=1e-15)
+    # finite differences of the potential m g z of a mass off the axes, rotated about the joint
+    r = np.array([0.03, -0.01, -0.04])
+    H = np.zeros((3, 3))
+    e, eps = np.eye(3), 1e-4
+
+    def U(th):
+        return m * g * (Rotation.from_rotvec(th).apply(r))[2]
+
+    for i in range(3):
+        for j in range(3):
+            H[i, j] = (U(eps * (e[i] + e[j])) - U(eps * (e[i] - e[j])) - U(eps * (e[j] - e[i])) + U(-eps * (e[i] + e[j]))) / (4 * eps**2)
+    np.testing.assert_allclose(gravity_stiffness(r[None], np.array([m]), g), 0.5 * (H + H.T), atol=1e-7)
+
+
+def test_the_stem_spring_does_the_work_its_energy_says_at_large_angles():
+    """tau = J_l^-T (P - K theta) is conservative: its power on any relative angular velocity w equals -dV/dt of
+    V = 1/2 theta^T K theta - P^T theta, the rotation vector advanced as R <- exp(w dt) R (finite differences)."""
+    rng = np.random.default_rng(7)
+    K = joint_stiffness(0.08, 0.02, np.array([0.3, -0.2, 1.0]))
+    P = np.array([0.01, -0.03, 0.005])
+
+    def V(th):
+        return 0.5 * th @ K @ th - P @ th
+
+    for _ in range(20):
+        th = rng.normal(size=3)
+        th *= rng.uniform(0.05, 2.5) / np.linalg.norm(th)
+        w = rng.normal(size=3)
+        tau = left_jacobian_inv_T(th[None])[0] @ (P - K @ th)
+        h = 1e-6
+        fwd = (Rotation.from_rotvec(h * w) * Rotation.from_rotvec(th)).as_rotvec()
+        back = (Rotation.from_rotvec(-h * w) * Rotation.from_rotvec(th)).as_rotvec()
+        assert tau @ w == pytest.approx(-(V(fwd) - V(back)) / (2 * h), rel=1e-5, abs=1e-12)
+    # and the plain couple P - K theta is not, at such angles
+    th = np.array([0.0, 1.5, 0.3])
+    w = np.array([1.0, 0.0, 0.0])
+    fwd = (Rotation.from_rotvec(1e-6 * w) * Rotation.from_rotvec(th)).as_rotvec()
+    back = (Rotation.from_rotvec(-1e-6 * w) * Rotation.from_rotvec(th)).as_rotvec()
+    assert abs((P - K @ th) @ w + (V(fwd) - V(back)) / 2e-6) > 1e-3
+
+
+def test_rest_stiffening_puts_the_unloaded_shape_at_the_stated_angle():
+    K = joint_stiffness(0.02, 0.01, np.array([1.0, 0.0, -0.2]))
+    P = np.array([0.0, 0.06, 0.0])
+    s = rest_stiffening(K, P, 0.33)
+    assert s > 1.0 and np.linalg.norm(np.linalg.solve(s * K, P)) == pytest.approx(0.33)
+    assert rest_stiffening(K, 1e-4 * P, 0.33) == 1.0
+
+
+def test_a_truss_mates_swing_after_a_pick_decays_at_the_stated_damping():
+    """Free decay of the plant alone (no robot): fruit 0 comes off its truss as a break removes it; its truss-mate's
+    swing envelope decays with an effective damping ratio near the sampled one and is under 1 mm within 3 s."""
+    w = World.build("greenhouse", seed=0)  # fruit 0 and 3 share a truss
+    try:
+        (r,) = free_decay(w, 0, seconds=5.0)
+    finally:
+        w.close()
+    assert r.fruit_id == 3 and r.envelope_mm[0] > 3.0  # the truss springs back and sets its mate swinging
+    assert 0.6 * r.stated_zeta <= r.zeta_eff <= 1.6 * r.stated_zeta
+    assert max(r.envelope_mm[5:]) < 1.0  # windows from 3 s on
 
 
 @pytest.mark.parametrize("seed", [0, 1])
@@ -62,13 +147,17 @@ def test_pushing_one_fruit_moves_its_truss_mate_and_not_another_truss():
         w.settle(1.0)
         c0 = {f.fruit_id: centroid(w, f.fruit_id) for f in w.fruits}
         body = w.fruits[0].body_id
+        lift = 0.6 * w.fruits[0].shape.mass * 9.81  # takes most of its weight off the truss; it stays attached
         for _ in range(240):
-            p.applyExternalForce(body, -1, [0.0, 0.0, 2.0], centroid(w, 0).tolist(), p.WORLD_FRAME, physicsClientId=w.client)
+            p.applyExternalForce(body, -1, [0.0, 0.0, lift], centroid(w, 0).tolist(), p.WORLD_FRAME, physicsClientId=w.client)
             w.step()
         moved = {fid: 1e3 * np.linalg.norm(centroid(w, fid) - c) for fid, c in c0.items()}
+        assert w.fruit_attached(0)
         assert w.fruits[3].cluster == w.fruits[0].cluster and w.fruits[1].cluster != w.fruits[0].cluster
         assert moved[3] > 1.0  # lifting fruit 0 unloads and moves their shared truss
-        assert moved[1] < 0.3 and moved[2] < 0.3  # other trusses only settle
+        assert moved[1] < 0.05 and moved[2] < 0.05  # other trusses stay where they hang
+        # (a fruit coming off shifts the other trusses' rest by up to ~0.4 mm: the physics engine's constraint
+        # solver converges to a slightly different point with one ball constraint fewer, not a mechanical link)
     finally:
         w.close()
 

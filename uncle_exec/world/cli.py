@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..console import emit
+from ..console import emit, progress
 from ..errors import UserError
 
 log = logging.getLogger(__name__)
@@ -23,6 +23,9 @@ def register(sub) -> None:
                    help="after `probe`: the scenario to probe (default: greenhouse)")
     p.add_argument("--fruit", type=int, nargs="+", default=None, help="probe: fruit ids (default: all)")
     p.add_argument("--force", type=float, default=None, help="probe: lateral push [N] (default 0.02)")
+    p.add_argument("--decay", action="store_true",
+                   help="probe: instead, remove the first fruit of each truss (as a pick does) and measure its "
+                        "truss-mates' free swing: envelope and effective damping ratio against the stated one")
     p.add_argument("--seed", type=int, default=None, help="override the scenario's seed")
     p.add_argument("--render", type=Path, default=None, metavar="OUT.png", help="write robot-camera + overview picture")
     p.add_argument("--settle", type=float, default=0.0, metavar="S", help="simulate S seconds before reporting")
@@ -63,11 +66,45 @@ def render_picture(world, out: Path) -> dict:
     return visible
 
 
+def run_decay(args) -> int:
+    """``uncle-exec scene probe SCENARIO --decay``: the truss-mates' free swing after a pick (:mod:`.decay`)."""
+    from .decay import free_decay
+    from .scene import World
+
+    name = args.probe_scenario or "greenhouse"
+    world = World.build(name, seed=args.seed)
+    try:
+        trusses: dict[int, list[int]] = {}
+        for f in world.fruits:
+            trusses.setdefault(f.cluster, []).append(f.fruit_id)
+        seed, title = world.seed, world.scenario.name
+    finally:
+        world.close()
+    firsts = [ids[0] for _c, ids in sorted(trusses.items()) if len(ids) > 1]
+    if args.fruit is not None:
+        firsts = [f for f in firsts if f in args.fruit]
+    results = []
+    for fid in progress(firsts, "free decay"):  # one fresh world per removal: each starts from the plant as built
+        w = World.build(name, seed=seed)
+        try:
+            results.extend(free_decay(w, fid))
+        finally:
+            w.close()
+    rows = [[r.removed, r.fruit_id, r.stated_zeta, r.zeta_eff, r.frequency_hz, r.rest_shift_mm,
+             " ".join(f"{e:.1f}" for e in r.envelope_mm[:8])] for r in results]
+    emit({"scenario": title, "seed": seed, "decay": [r.as_dict() for r in results]}, args.json,
+         f"free swing after a pick: {title} (seed {seed}), swing envelope per {results[0].window_s if results else 0:g} s",
+         ["removed", "fruit", "stated ζ", "effective ζ", "f Hz", "rest shift mm", "envelope mm"], rows)
+    return 0
+
+
 def run_probe(args) -> int:
     """``uncle-exec scene probe SCENARIO``: lateral stiffness, sag and first frequency of each fruit."""
     from .probe import FORCE, probe_world
     from .scene import World
 
+    if args.decay:
+        return run_decay(args)
     force = FORCE if args.force is None else float(args.force)
     if not (np.isfinite(force) and force > 0):
         raise UserError(f"--force must be a positive number of newtons, got {args.force}")

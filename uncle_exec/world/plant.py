@@ -57,27 +57,51 @@ def cantilever_stiffness(modulus: float, diameter: float, length: float) -> floa
     return 3.0 * modulus * (np.pi * diameter**4 / 64.0) / length**3
 
 
-def axis_inertia(r: np.ndarray, m: np.ndarray, own: float, axis: np.ndarray) -> tuple[float, float]:
-    """(bending, twist) moments of inertia [kg m²] about a joint: point masses ``m`` (n,) at ``r`` (n,3) from it,
-    plus ``own`` (the carried bodies' own inertia); bending = mean over two axes ⟂ ``axis``, twist = about it."""
-    u = np.asarray(axis, float) / np.linalg.norm(axis)
+def inertia_about(r: np.ndarray, m: np.ndarray, own: np.ndarray | None = None) -> np.ndarray:
+    """Rotary inertia (3,3) [kg m²] about a joint of point masses ``m`` (n,) at ``r`` (n,3) from it, plus
+    ``own`` (3,3), the carried bodies' own inertia about their centres (world axes)."""
     r = np.atleast_2d(r)
-    along = r @ u
-    twist = float((m * ((r**2).sum(axis=1) - along**2)).sum()) + own
-    total = float((m * (r**2).sum(axis=1)).sum())
-    bend = float((2.0 * total - (twist - own)) / 2.0) + own  # Σ m (|r|² − (r·e)²) averaged over e ⟂ u
-    return bend, twist
+    M = (m[:, None, None] * (np.einsum("ni,ni->n", r, r)[:, None, None] * np.eye(3) - r[:, :, None] * r[:, None, :])).sum(axis=0)
+    return M if own is None else M + own
 
 
-def joint_matrices(kappa: float, kappa_t: float, axis: np.ndarray, zeta: float, i_bend: float,
-                   i_twist: float) -> tuple[np.ndarray, np.ndarray]:
-    """(K, C) (3,3) of a ball joint: bending ``kappa`` about axes ⟂ ``axis``, twist ``kappa_t`` about it [N m/rad];
-    damping 2ζ√(κ I) per axis with that axis's inertia [N m s/rad]."""
+def gravity_stiffness(r: np.ndarray, m: np.ndarray, gravity: float) -> np.ndarray:
+    """Stiffness (3,3) [N m/rad] that gravity adds to small rotations about a joint carrying point masses ``m``
+    (n,) at ``r`` (n,3) from it: the Hessian of their potential Σ m g z at the present pose,
+    Σ m g (−r_z I + (e_z rᵀ + r e_zᵀ)/2). A mass hanging h below the joint gives m g h about every horizontal
+    axis and nothing about the vertical; a mass above it gives a negative (destabilising) term."""
+    r = np.atleast_2d(r)
+    ez = np.array([0.0, 0.0, 1.0])
+    out = np.zeros((3, 3))
+    for ri, mi in zip(r, m):
+        out += mi * gravity * (-ri[2] * np.eye(3) + 0.5 * (np.outer(ez, ri) + np.outer(ri, ez)))
+    return out
+
+
+def joint_stiffness(kappa: float, kappa_t: float, axis: np.ndarray) -> np.ndarray:
+    """K (3,3) of a ball joint: bending ``kappa`` about axes ⟂ ``axis``, twist ``kappa_t`` about it [N m/rad]."""
     u = np.asarray(axis, float) / np.linalg.norm(axis)
     uu = np.outer(u, u)
-    K = kappa * (np.eye(3) - uu) + kappa_t * uu
-    C = 2.0 * zeta * (np.sqrt(kappa * i_bend) * (np.eye(3) - uu) + np.sqrt(kappa_t * i_twist) * uu)
-    return K, C
+    return kappa * (np.eye(3) - uu) + kappa_t * uu
+
+
+def modal_damping(K: np.ndarray, M: np.ndarray, zeta: float) -> np.ndarray:
+    """C (3,3) [N m s/rad] that gives each of the three modes of M θ̈ + C θ̇ + K θ = 0 the damping ratio ``zeta``:
+    C = 2ζ M^½ (M^-½ K M^-½)^½ M^½ (K, M symmetric positive definite; eigenvalues of K below 1e-9 are
+    clamped there)."""
+    w, V = np.linalg.eigh(0.5 * (M + M.T))
+    Mh = V @ np.diag(np.sqrt(w)) @ V.T
+    Mih = V @ np.diag(1.0 / np.sqrt(w)) @ V.T
+    lam, U = np.linalg.eigh(Mih @ (0.5 * (K + K.T)) @ Mih)
+    root = U @ np.diag(np.sqrt(np.maximum(lam, 1e-9))) @ U.T
+    C = 2.0 * zeta * Mh @ root @ Mh
+    return 0.5 * (C + C.T)
+
+
+def rest_stiffening(K: np.ndarray, P: np.ndarray, rest_angle_max: float) -> float:
+    """Factor s ≥ 1 for K so that the unloaded rest shape θ = (sK)⁻¹P lies within ``rest_angle_max`` [rad] of
+    the built, loaded shape (1 when it already does)."""
+    return max(1.0, float(np.linalg.norm(np.linalg.solve(K, P))) / rest_angle_max)
 
 
 def stability_floor(joints: list, dt: float) -> float:
@@ -223,6 +247,21 @@ def _rotvec(q: np.ndarray) -> np.ndarray:
     return q[:, :3] * scale[:, None]
 
 
+def left_jacobian_inv_T(th: np.ndarray) -> np.ndarray:
+    """J_l(θ)⁻ᵀ (n,3,3) for rotation vectors ``th`` (n,3) [rad]: the map from the gradient of an energy V(θ)
+    to the couple that does work −dV. With R = exp([θ]×) and the relative angular velocity w (Ṙ = [w]× R),
+    θ̇ = J_l(θ)⁻¹ w, so a couple τ = −J_l⁻ᵀ ∇V has power τ·w = −V̇:
+    J_l⁻ᵀ = I + ½[θ]× + (1/t² − (1 + cos t)/(2 t sin t)) [θ]×², t = |θ| (series below 1e-4 rad)."""
+    t = np.linalg.norm(th, axis=1)
+    small = t < 1e-4
+    ts = np.where(small, 1.0, t)
+    c = np.where(small, 1.0 / 12.0 + t**2 / 720.0, 1.0 / ts**2 - (1.0 + np.cos(ts)) / (2.0 * ts * np.sin(ts)))
+    S = np.zeros((len(th), 3, 3))
+    S[:, 0, 1], S[:, 0, 2], S[:, 1, 2] = -th[:, 2], th[:, 1], -th[:, 0]
+    S[:, 1, 0], S[:, 2, 0], S[:, 2, 1] = th[:, 2], -th[:, 1], th[:, 0]
+    return np.eye(3)[None] + 0.5 * S + c[:, None, None] * (S @ S)
+
+
 @dataclass
 class Plant:
     """Every truss and peduncle of a world, and the springs between them."""
@@ -235,7 +274,6 @@ class Plant:
     # fruit id -> (fruit body, top A and calyx in the fruit COM frame, radius): the peduncle rides on its fruit
     joint_of: dict[int, SpringJoint] = field(default_factory=dict)  # fruit id -> its peduncle joint
     ei_of: dict[int, float] = field(default_factory=dict)  # fruit id -> its stalk's bending stiffness EI [N m²]
-    preload_scale: float = 1.0
 
     def _arrays(self, act: list[SpringJoint]) -> dict[str, np.ndarray]:
         key = tuple(id(j) for j in act)
@@ -282,7 +320,10 @@ class Plant:
         return th[k], w[k]
 
     def apply_springs(self) -> None:
-        """Apply every active joint's couple τ = P − Kθ − Cω for the next step (world frame, ± on the two sides)."""
+        """Apply every active joint's couple for the next step (world frame, ± on the two sides):
+        τ = J_l(θ)⁻ᵀ (P − Kθ) − Cω, the elastic part derived from the energy V = ½ θᵀKθ − Pᵀθ so that it is
+        conservative at any angle (:func:`left_jacobian_inv_T`; a plain P − Kθ on the rotation vector, or a
+        couple P fixed in a turning frame, is not, and feeds a large swing), the damping part dissipative."""
         import pybullet as p
 
         act, th, w, qf = self._state()
@@ -290,7 +331,8 @@ class Plant:
             return
         arr = self._arrays(act)
         P, K, C = arr["P"], arr["K"], arr["C"]
-        tau = _qrot(qf, self.preload_scale * P - (K @ th[:, :, None])[:, :, 0] - (C @ w[:, :, None])[:, :, 0])
+        elastic = P - (K @ th[:, :, None])[:, :, 0]
+        tau = _qrot(qf, (left_jacobian_inv_T(th) @ elastic[:, :, None])[:, :, 0] - (C @ w[:, :, None])[:, :, 0])
         self._last_tau, self._last_rows = tau, arr["row"]
         for j, t in zip(act, tau):
             p.applyExternalTorque(j.apply_to, -1, t.tolist(), p.WORLD_FRAME, physicsClientId=self.client)
@@ -420,13 +462,19 @@ def sample_params(spec: TrussSpec, stems, rng: np.random.Generator) -> TrussPara
 
 def build_truss(plant: Plant, spec: TrussSpec, tp: TrussParams,
                 fruits: dict[int, tuple[int, float, np.ndarray, np.ndarray]], density: float,
-                gravity: float, dt: float) -> dict[int, int]:
+                gravity: float, dt: float, rest_angle_max: float = np.inf) -> dict[int, int]:
     """Create the truss body of ``spec``, hang each fruit (whose body carries its peduncle) at A_i by a
     ball constraint, and add the spring joints. Returns fruit id -> its (breakable) ball constraint.
 
     Args:
         fruits: fruit id -> (body id, mass [kg], centroid (3,) world, fruit inertia diagonal (3,)) at build.
         density: stem tissue density [kg/m³]; gravity: |g| [m/s²] for the preload; dt: physics step [s].
+        rest_angle_max: the farthest [rad] a joint's unloaded rest shape may lie from the built one; a softer
+            joint is stiffened to reach it (:func:`rest_stiffening`, the scenario's ``stems.rest_angle_max``).
+
+    Damping: each joint's C gives its three modes, with the rest of the plant held, the damping ratio ζ
+    (:func:`modal_damping`) on the stiffness they swing against, the stem's K plus the gravity stiffness of
+    what the joint carries (:func:`gravity_stiffness`; for a hanging fruit m g h, 6–40× the stem's own).
     """
     import pybullet as p
 
@@ -437,6 +485,9 @@ def build_truss(plant: Plant, spec: TrussSpec, tp: TrussParams,
     plant.stems.append(truss)
     m_truss = p.getDynamicsInfo(truss.body_id, -1, physicsClientId=cid)[0]
     loads = [(truss.com0, m_truss)]  # what the root carries at build: the truss and every fruit
+    truss_own = np.diag(p.getDynamicsInfo(truss.body_id, -1, physicsClientId=cid)[2])  # world-aligned at build
+    fruit_own: list[np.ndarray] = []
+    stiffened: dict[str, float] = {}
     constraints: dict[int, int] = {}
     for fid in sorted(spec.calyces):
         A, calyx = spec.attach_point(fid), spec.calyces[fid]
@@ -454,11 +505,14 @@ def build_truss(plant: Plant, spec: TrussSpec, tp: TrussParams,
         ei = E * np.pi * tp.d_peduncle[fid] ** 4 / 64.0
         kappa = 3.0 * ei / L_tot**3 * L**2
         r = fcom - A
-        up = np.array([0.0, 0.0, 1.0])
-        ib, it = axis_inertia(r[None], np.array([fmass]), 0.0, up)
-        K, C = joint_matrices(kappa, (2.0 / 3.0) * ei / L_tot, up, zeta, ib + float(finertia[:2].mean()),
-                              it + float(finertia[2]))
+        own = R_f @ np.diag(finertia) @ R_f.T
+        fruit_own.append(own)
+        K = joint_stiffness(kappa, (2.0 / 3.0) * ei / L_tot, np.array([0.0, 0.0, 1.0]))
         P = -np.cross(r, fmass * g)
+        stiffened[f"peduncle_{fid}"] = s = rest_stiffening(K, P, rest_angle_max)
+        K = s * K
+        C = modal_damping(K + gravity_stiffness(r[None], np.array([fmass]), gravity),
+                          inertia_about(r[None], np.array([fmass]), own), zeta)
         j = SpringJoint(f"peduncle_{fid}", truss.body_id, fbody, fbody, ball, K, C, P, np.eye(3), R_f)
         plant.joints.append(j)
         plant.joint_of[fid] = j
@@ -475,9 +529,11 @@ def build_truss(plant: Plant, spec: TrussSpec, tp: TrussParams,
     pts = np.array([c for c, _m in loads])
     ms = np.array([m for _c, m in loads])
     rr = pts - R
-    ib, it = axis_inertia(rr, ms, 0.0, lever)
-    K, C = joint_matrices(kappa_r, (2.0 / 3.0) * ei_t / L_path, lever, zeta, ib, it)
+    K = joint_stiffness(kappa_r, (2.0 / 3.0) * ei_t / L_path, lever)
     P = -(np.cross(rr, ms[:, None] * g)).sum(axis=0)
+    stiffened[f"truss_c{spec.cluster}"] = s = rest_stiffening(K, P, rest_angle_max)
+    K = s * K
+    C = modal_damping(K + gravity_stiffness(rr, ms, gravity), inertia_about(rr, ms, truss_own + sum(fruit_own)), zeta)
     ball = p.createConstraint(truss.body_id, -1, -1, -1, p.JOINT_POINT2POINT, [0, 0, 0], (R - truss.com0).tolist(),
                               R.tolist(), physicsClientId=cid)
     p.changeConstraint(ball, maxForce=1e4, physicsClientId=cid)
@@ -490,8 +546,8 @@ def build_truss(plant: Plant, spec: TrussSpec, tp: TrussParams,
     p.changeDynamics(truss.body_id, -1, localInertiaDiagonal=np.maximum(inertia, floor).tolist(), physicsClientId=cid)
     plant.params[spec.cluster] = {"modulus_pa": E, "damping_ratio": zeta, "truss_diameter_m": tp.d_truss,
                                   "peduncle_diameter_m": dict(tp.d_peduncle), "truss_mass_kg": m_truss,
-                                  "truss_kappa_nm_per_rad": kappa_r, "truss_inertia_kgm2": inertia.tolist(),
-                                  "truss_inertia_floor_kgm2": floor}
+                                  "truss_kappa_nm_per_rad": kappa_r * s, "truss_inertia_kgm2": inertia.tolist(),
+                                  "truss_inertia_floor_kgm2": floor, "stiffened_by": stiffened}
     log.debug("truss %d: E=%.3g Pa, zeta=%.3f, d_truss=%.4f m, kappa_root=%.4g N m/rad", spec.cluster, E, zeta,
-              tp.d_truss, kappa_r)
+              tp.d_truss, kappa_r * s)
     return constraints

@@ -113,6 +113,14 @@ class StemsSection(StrictModel):
     modulus: Range = Field((1.0e7, 1.0e8), description="Young's modulus E of green stem tissue [Pa]")
     damping_ratio: Range = Field((0.05, 0.2), description="modal damping ratio of each joint")
     density: float = Field(1000.0, gt=100.0, le=2000.0, description="stem tissue density [kg/m³]")
+    # The lumped stem (one joint, κ = k ℓ²) is small-deflection beam theory; its joint angle is the chord's
+    # rotation δ/L. Linear theory overstates a cantilever's end-loaded deflection by ~10 % at δ/L = 1/3
+    # (P L²/EI = 1; elastica 0.30 L, Bisshopp & Drucker, Q. Appl. Math. 3:272, 1945) and more beyond. A stem whose
+    # sampled E would put its unloaded rest shape farther than that from the shape it hangs in is outside the model:
+    # its joint is stiffened until the rest shape lies at this angle (the record says by how much). No measurement
+    # of a strawberry truss's spring-back after picking was found; sweep it.
+    rest_angle_max: float = Field(0.33, gt=0.0, le=3.0,
+                                  description="largest angle [rad] between a stem joint's loaded and unloaded shape")
 
     @model_validator(mode="after")
     def _ranges(self) -> StemsSection:

@@ -313,7 +313,8 @@ class World:
             n0 = len(w.plant.stems)
             info = {f.fruit_id: (f.body_id, f.shape.mass, f.T_world_fruit[:3, :3] @ f.shape.centroid() + f.T_world_fruit[:3, 3],
                                  np.diag(f.shape.inertia())) for f in w.fruits if f.fruit_id in ts.calyces}
-            cons = build_truss(w.plant, ts, tp, info, sc.stems.density, ph.gravity, ph.timestep)
+            cons = build_truss(w.plant, ts, tp, info, sc.stems.density, ph.gravity, ph.timestep,
+                              sc.stems.rest_angle_max)
             for st in w.plant.stems[n0:]:
                 for sid in static_ids:  # the truss rests on the gutter lip: modelled by its root joint
                     p.setCollisionFilterPair(st.body_id, sid, -1, -1, 0, physicsClientId=cid)
