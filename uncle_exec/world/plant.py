@@ -10,8 +10,10 @@ Bodies: the truss (one rigid body of cylinders), one peduncle body per fruit, th
 a ball (point-to-point) at R to the world, a ball at each A_i between peduncle and truss, and a fixed
 constraint at each calyx between fruit and peduncle (the one that breaks, see
 :meth:`~uncle_exec.world.scene.World.step`). Every ball joint carries a spring–damper whose couple
-τ = P − Kθ − Cω is applied each step (:meth:`Plant.apply_springs`), θ the rotation vector of the
-child relative to its build-time orientation in the parent's frame, ω the relative angular velocity.
+τ = J_l(θ)⁻ᵀ (P − Kθ) − Cω is applied each step (:meth:`Plant.apply_springs`), θ the rotation vector of
+the child relative to its build-time orientation in the parent's frame, ω the relative angular velocity;
+J_l⁻ᵀ makes the elastic part the work of the energy ½θᵀKθ − Pᵀθ, so the spring neither gains nor loses
+energy over a swing at any angle (the plain P − Kθ does not: it fed the swing of a soft truss).
 The couple of a peduncle joint is applied to the fruit (peduncle and fruit are one rigid assembly
 while attached; the fruit carries the inertia, which keeps the explicit spring stable at the 240 Hz
 step — a chain of gram-scale links with explicit torques is not: measured, it diverges within 0.1 s).
@@ -22,13 +24,17 @@ Stiffness: a stem of length L and diameter d is a cantilever of tip stiffness k 
 I = πd⁴/64; the joint at its root gets κ = k ℓ² for a lever ℓ from the joint to where the load acts
 (the calyx for a peduncle, the node for a truss), so the tip stiffness equals the cantilever's. The
 pedicel path node → arm → calyx is taken as one cantilever of its total length. Twist: κ_t = GJ/L,
-J = 2I, G = E/3 (incompressible tissue). Damping: C = 2ζ√(κ I_eff), I_eff the distal mass's moment of
-inertia about the joint at build time.
+J = 2I, G = E/3 (incompressible tissue). Damping: modal, each joint's C gives its three modes the
+sampled ratio ζ against the stiffness they swing against, K plus the gravity stiffness of what the joint
+carries (a hanging fruit's swing is stiffened mostly by m g h), with the carried inertia at build time
+(:func:`modal_damping`); measured free decay after a pick is in BENCHMARKS.md (``scene probe --decay``).
 
 Shape: the built geometry is the loaded equilibrium. The preload P of each joint balances the
 gravity moment of everything it carries at build time, so the plant hangs where the layout put it;
 its unloaded rest shape is θ = K⁻¹P (the "sag under own weight" the probe reports), and a truss
-springs back when one of its fruit comes off.
+springs back when one of its fruit comes off. A joint whose sampled stiffness would put that rest shape
+more than ``stems.rest_angle_max`` from the built one (beyond small-deflection beam theory) is stiffened
+until it lies there (:func:`rest_stiffening`; ``params[cluster]["stiffened_by"]`` records the factor).
 
 Frames: world z up; bodies are world-aligned at build time with their base frame at their centre
 of mass. Units SI.
