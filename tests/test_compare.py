@@ -59,3 +59,20 @@ def test_aggregate_yield_inbasket_given_hit_and_events():
     assert row["events"] == {"obstacle_hit": 2, "slip": 1}
     lo, hi = row["yield"]["ci95"]
     assert lo < 0.25 < hi
+
+
+def test_aggregate_pools_planned_against_measured_contact():
+    def row(planned, push, whole, budget=0.010):
+        return {"planned_displacement_m": planned, "planned_force_n": 0.2, "measured_displacement_m": whole,
+                "measured_push_displacement_m": push, "measured_force_n": 0.3,
+                "push_within_budget": push <= budget, "within_budget": whole <= budget}
+
+    recs = [{"clouds": "completed", "profile": "fruit_aware", "n_fruit": 3, "n_attempted": 3, "n_success": 3,
+             "n_hit_attempts": 1, "contacts": [{"fruit_id": 0, "rows": [row(0.004, 0.006, 0.030), row(0.002, 0.012, 0.012)]},
+                                               {"fruit_id": 1, "rows": [row(0.005, 0.003, 0.004)]}]}]
+    r = {(a["clouds"], a["profile"]): a for a in aggregate(recs)}[("completed", "fruit_aware")]
+    assert r["planned_contacts"] == 3
+    assert (r["contact_push_within_budget"]["k"], r["contact_push_within_budget"]["n"]) == (2, 3)
+    assert (r["contact_within_budget"]["k"], r["contact_within_budget"]["n"]) == (1, 3)
+    assert r["contact_planned_mm"]["median"] == pytest.approx(4.0)
+    assert r["contact_measured_push_mm"]["max"] == pytest.approx(12.0)

@@ -34,6 +34,7 @@ from pathlib import Path
 
 from ..console import emit, progress
 from ..errors import UserError
+from .contact_budget import ContactBudget
 from .hit_phase import BeforeCloseSplit
 from .trials import run_trials
 from .viz import add_viz_arguments, per_trial_viz
@@ -84,6 +85,7 @@ class ArmTotals:
     refused: int = 0
     damaged: int = 0
     before_close: BeforeCloseSplit | None = None  # hits before the jaws held the target (hit_phase.py)
+    contacts: ContactBudget | None = None  # planned against measured neighbour contact (contact_budget.py)
 
     def row(self) -> dict:
         s_lo, s_hi = wilson(self.successes, self.attempts)
@@ -107,7 +109,7 @@ class ArmTotals:
                 "refusal_ci95": list(wilson(self.refused, n)),
                 "damage_rate": self.damaged / n if n else float("nan"),
                 "damage_ci95": list(wilson(self.damaged, n)),
-                **(self.before_close or BeforeCloseSplit()).row(_rate)}
+                **(self.before_close or BeforeCloseSplit()).row(_rate), **(self.contacts or ContactBudget()).row(_rate)}
 
 
 def _attempt(r) -> dict:
@@ -174,7 +176,8 @@ def _safe_trial(job: tuple) -> dict:
 
 def aggregate(records: list[dict]) -> list[dict]:
     """Pool the trials of each arm (see the module docstring); trials with an error are left out."""
-    totals = {(src, prof): ArmTotals(src, prof, events={}, before_close=BeforeCloseSplit()) for src, prof in ARMS}
+    totals = {(src, prof): ArmTotals(src, prof, events={}, before_close=BeforeCloseSplit(), contacts=ContactBudget())
+              for src, prof in ARMS}
     for r in records:
         t = totals.get((r["clouds"], r["profile"]))
         if t is None or "error" in r:
@@ -187,6 +190,7 @@ def aggregate(records: list[dict]) -> list[dict]:
         t.damaged += r.get("n_damage", 0)
         t.clean_successes += sum(1 for _fid, outcome, hits, _why in r.get("outcomes", ()) if outcome == "success" and not hits)
         t.in_basket_fruit += int(r.get("n_in_basket", 0))
+        t.contacts.add(r)
         t.paper_successes += int(r.get("n_paper_success", 0))
         for a in r.get("attempts", ()):
             t.before_close.add(a)
@@ -289,4 +293,26 @@ def cmd_compare(args: argparse.Namespace) -> int:
          ["arm", "attempts", "yield", "in basket, undamaged / attempts", "paper criterion", "obstacle-hit rate",
           "in basket | hit", "in basket | no hit", "hit before close", "in basket | hit before close",
           "in basket | no hit before close", "refusals", "damage", "events", "paper success / hit"], table)
+    if not args.json:
+        print_contact_budget(rows)
     return 0
+
+
+def print_contact_budget(rows: list[dict]) -> None:
+    """The planned-against-measured contact table of the arms that planned contacts (:mod:`.contact_budget`)."""
+    from ..console import print_table
+
+    def mm(d: dict) -> str:
+        return f'{d["median"]:.1f} / {d["p95"]:.1f} / {d["max"]:.1f}'
+
+    table = [[f'{r["clouds"]} + {r["profile"]}', r["planned_contacts"],
+              f'{r["contact_push_within_budget"]["rate"]:.2f} [{r["contact_push_within_budget"]["ci95"][0]:.2f}, '
+              f'{r["contact_push_within_budget"]["ci95"][1]:.2f}]',
+              f'{r["contact_within_budget"]["rate"]:.2f}', mm(r["contact_planned_mm"]), mm(r["contact_measured_push_mm"]),
+              mm(r["contact_measured_mm"]), f'{r["contact_planned_force_n"]["median"]:.2f}',
+              mm(r["contact_measured_force_n"])] for r in rows if r["planned_contacts"]]
+    if table:
+        print_table("Planned against measured neighbour contact (displacement mm, force N: median / p95 / max)",
+                    ["arm", "planned contacts", "push phases within budget", "whole attempt within budget",
+                     "planned mm", "measured, push phases mm", "measured, whole attempt mm", "planned force N",
+                     "measured force N"], table)
