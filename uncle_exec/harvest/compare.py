@@ -122,7 +122,7 @@ def _attempt(r) -> dict:
             "neighbour_damage": list(r.neighbour_damage), "mis_capture": list(r.mis_capture),
             "detached": bool(r.detached), "hit_phases": {k: list(v) for k, v in r.hit_phases.items()},
             "hits_before_close": list(r.hits_before_close), "hit_log": [dict(h) for h in r.hit_log],
-            "hold_t_s": ex.get("hold_t_s")}
+            "hold_t_s": ex.get("hold_t_s"), "settle": ex.get("settle")}
 
 
 def run_trial(scenario: str, seed: int, source: str, profile: str, gripper: str = PAPER_GRIPPER) -> dict:
