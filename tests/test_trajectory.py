@@ -206,3 +206,60 @@ def test_blended_random_paths_stay_in_limits_and_tube(seed, dt):
     assert np.array_equal(tr.q[0], wp[0]) and np.array_equal(tr.q[-1], wp[-1])
     assert on_polyline_distance(tr.q, wp).max() <= 0.01
     assert tr.duration <= time_parameterize(wp, LIM, dt).duration + 1e-9
+
+
+def _drifting_path(seed: int) -> np.ndarray:
+    """The blended property test's path for ``seed``: a drift with noise, 3-10 waypoints."""
+    rng = np.random.default_rng(seed)
+    step = rng.normal(0, 0.2, 6)
+    wp = [rng.uniform(LIM.lower + 0.2, LIM.upper - 0.2)]
+    for _ in range(int(rng.integers(2, 10))):
+        wp.append(np.clip(wp[-1] + step + rng.normal(0, 0.05, 6), LIM.lower, LIM.upper))
+    return np.array(wp)
+
+
+def test_blended_seam_does_not_step_when_ruckig_stops_short():
+    """The property test's case (seed 3931085737, 240 Hz): ruckig's first edge ends 2.9e-9 rad short of its waypoint
+    on joint 5, the jerk is at its limit on both sides of the seam, and a step there read 100.032 rad/s³ in the
+    third difference. The pieces now join exactly, so no sampled jerk exceeds the limit, not even by rounding."""
+    from uncle_exec.planning import trajectory as T
+
+    dt = 1 / 240
+    wp = _drifting_path(3931085737)
+    tr = time_parameterize(wp, LIM, dt, mode="blended", validity=T.polyline_tube(wp, 0.01))
+    # the case still is what it was: the first edge's solve stops short by ~3e-9 rad on joint 5
+    w = merge_collinear(wp)
+    vel = T._waypoint_velocities(w, LIM, 0.6)
+    raw = T._solve(w[0], w[1], vel[0], vel[1], T._margin(LIM), dt)
+    assert 1e-9 < abs(raw.at_time(raw.duration)[0][4] - w[1][4]) < 1e-8
+    jerk = np.abs(np.diff(tr.q, 3, axis=0)) / dt**3
+    assert jerk.max() <= LIM.jerk[0]  # hard: no tolerance
+    assert np.max(np.abs(np.diff(tr.q, 2, axis=0)) / dt**2) <= LIM.acceleration[0]
+    assert np.max(np.abs(np.diff(tr.q, axis=0)) / dt) <= LIM.velocity[0]
+    # the jerk is at its limit across the seam (sample 77 = the first edge's end): the case is tight, not slack
+    seam = len(T._sample(raw, (w[0], vel[0]), (w[1], vel[1]), dt, LIM)[0]) - 1
+    assert jerk[seam - 3 : seam + 1, 4].max() > 0.9999 * LIM.jerk[4]
+    np.testing.assert_array_equal(tr.q[0], wp[0])
+    np.testing.assert_array_equal(tr.q[-1], wp[-1])
+
+
+def test_end_correction_reaches_the_target_state_within_its_bound():
+    """The quintic that takes out a piece's end error: zero with its first two derivatives at the start, exactly
+    the error at the end, and its largest velocity / acceleration / jerk below the stated bound (checked on a
+    fine grid and by finite differences of the corrected samples)."""
+    from uncle_exec.planning.trajectory import _end_correction
+
+    T_, err = 0.3, np.array([[2e-9, -1e-9], [3e-8, 0.0], [-1e-7, 5e-8]])
+    tau = np.linspace(0.0, 1.0, 30001)
+    c, cd, cdd, bound = _end_correction(T_, tau, err)
+    np.testing.assert_allclose(np.stack([c[-1], cd[-1], cdd[-1]]), err, rtol=1e-12, atol=1e-20)
+    assert not np.any(c[0]) and not np.any(cd[0]) and not np.any(cdd[0])
+    dt = T_ / (len(tau) - 1)
+    jerk = np.diff(cdd, axis=0) / dt
+    assert np.all(np.abs(cd).max(axis=0) <= bound[0]) and np.all(np.abs(cdd).max(axis=0) <= bound[1])
+    assert np.all(np.abs(jerk).max(axis=0) <= bound[2])
+    # a position error alone: the bound is the exact maximum, 60·δ/T³ for the jerk (at both ends), 1.875·δ/T speed
+    c, cd, cdd, bound = _end_correction(T_, tau, np.array([[1e-9], [0.0], [0.0]]))
+    assert bound[2, 0] == pytest.approx(60e-9 / T_**3) and bound[0, 0] == pytest.approx(1.875e-9 / T_)
+    assert np.abs(np.diff(cdd[:, 0]) / dt).max() == pytest.approx(bound[2, 0], rel=1e-3)
+    assert np.abs(cd[:, 0]).max() == pytest.approx(bound[0, 0], rel=1e-6)

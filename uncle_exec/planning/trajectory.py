@@ -14,7 +14,24 @@ backend's control period ``dt``:
   passes (all-rest is the phase-synchronised trajectory).
 
 The community ruckig cannot do intermediate waypoints offline (it calls a cloud service), so they
-are never enabled: every solve is state to state. Collinear waypoints (dense interpolated paths)
+are never enabled: every solve is state to state.
+
+Limits are hard on the samples. The velocity, acceleration and jerk of a sampled trajectory are
+measured by finite differences of its positions at the control period: ``Δq[k]/dt``,
+``(q[k+2] − 2q[k+1] + q[k])/dt²`` and ``(q[k+3] − 3q[k+2] + 3q[k+1] − q[k])/dt³``. For a curve that
+is continuous with its velocity and acceleration (C²), each difference is a weighted mean of the
+continuous quantity over its stencil (B-spline weights), so it cannot exceed the continuous maximum;
+the stored ``qd``/``qdd`` are the continuous values. A ruckig solve, however, reaches its target state
+only to its own precision (measured: 2.9e-9 rad short on one joint of a time-synchronised edge), and
+pieces are joined at the exact waypoint states, so without care the curve steps by that much at a
+seam; with the jerk at its limit on both sides, the third difference across the step read
+100.03 rad/s³ against 100 at 240 Hz (a step δ adds up to 3δ/dt³). So every solve uses
+``(1 − LIMIT_MARGIN)`` × each limit, and each sampled piece is corrected by a quintic in time that
+is zero with its first two derivatives at the piece's start and takes out the end-state error
+exactly (:func:`_end_correction`); the correction's largest velocity, acceleration and jerk are
+bounded analytically and must fit within the margin, else the edge rests at both of its ends (an
+edge that already does so raises). The only excess left is the float rounding of the samples in
+the differences (≤ 8 ulp(q)/dt³ for the jerk, ~4e-7 rad/s³ at 500 Hz). Collinear waypoints (dense interpolated paths)
 are merged first, so a path of many close points does not stop at each of them.
 
 Units: rad, rad/s, rad/s², rad/s³, s. Arrays are ``(T, 6)`` for T samples of the 6 arm joints.
@@ -40,6 +57,12 @@ __all__ = [
 ]
 
 log = logging.getLogger(__name__)
+
+#: every ruckig solve runs at (1 − LIMIT_MARGIN) × each velocity, acceleration and jerk limit; the end-state
+#: correction of a piece may use the rest. ruckig's own end-state precision is 1e-8 (position, velocity); the
+#: correction of a rest-to-rest edge is then below ~2e-8 of its limits (see :func:`_line`), so 1e-6 leaves a
+#: factor 50, and the lost speed (≤ 1e-6 of the duration, usually none after rounding up to whole cycles) is nil.
+LIMIT_MARGIN = 1e-6
 
 
 class JointLimitsLike(Protocol):
@@ -159,7 +182,7 @@ def _validate_path(path: Any, lim: ArrayLimits, tol: float = 1e-9) -> np.ndarray
 
 
 def _solve(q0: np.ndarray, q1: np.ndarray, v0: np.ndarray, v1: np.ndarray, lim: ArrayLimits, dt: float) -> Trajectory:
-    """One state-to-state 6-DoF solve with time synchronisation (blended edges)."""
+    """One state-to-state 6-DoF solve with time synchronisation (blended edges), within ``lim``."""
     inp = InputParameter(DOF)
     inp.current_position = q0.tolist()
     inp.current_velocity = v0.tolist()
@@ -182,8 +205,50 @@ def _solve(q0: np.ndarray, q1: np.ndarray, v0: np.ndarray, v1: np.ndarray, lim: 
     return traj
 
 
-def _sample(traj: Trajectory, q0: np.ndarray, q1: np.ndarray, dt: float) -> tuple[np.ndarray, ...]:
-    """Samples at 0, dt, …, duration (inclusive); the end points are set to the exact waypoints."""
+def _margin(lim: ArrayLimits) -> ArrayLimits:
+    """The limits the solves use: velocity, acceleration and jerk × (1 − :data:`LIMIT_MARGIN`)."""
+    k = 1.0 - LIMIT_MARGIN
+    return ArrayLimits(lim.lower, lim.upper, lim.velocity * k, lim.acceleration * k, lim.jerk * k)
+
+
+# Hermite basis of a quintic on τ ∈ [0, 1] that is 0 with its first two derivatives at τ = 0 and has value h0,
+# slope h1, curvature h2 at τ = 1 (rows: h0, h1, h2; columns: coefficients of τ³, τ⁴, τ⁵).
+_QUINTIC = np.array([[10.0, -15.0, 6.0], [-4.0, 7.0, -3.0], [0.5, -1.0, 0.5]])
+# max over τ ∈ [0, 1] of |h^(d)(τ)| for d = 1, 2, 3 (rows) and h0, h1, h2 (columns), rounded up: exact maxima
+# 1.875, 1, 0.068 | 5.774, 3.940, 1 | 60, 36, 9 (the polynomials evaluated at their stationary points and ends)
+_QUINTIC_MAX = np.array([[1.875, 1.0, 0.068], [5.774, 3.941, 1.0], [60.0, 36.0, 9.0]])
+
+
+def _end_correction(T: float, tau: np.ndarray, err: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The quintic that takes out a piece's end-state error, sampled at ``tau`` = t / T.
+
+    Args:
+        T: the piece's duration [s].
+        tau: (m,) sample times / T in [0, 1].
+        err: (3, d) target minus reached position, velocity and acceleration at ``t = T`` for d coordinates.
+
+    Returns:
+        Position, velocity, acceleration corrections, each (m, d), and a (3, d) bound of the correction's
+        largest |velocity|, |acceleration| and |jerk| over the whole piece (not only at the samples).
+    """
+    w = err * np.array([1.0, T, T * T])[:, None]  # the error in τ units: position, slope, curvature
+    a3, a4, a5 = _QUINTIC.T @ w  # coefficients of τ³, τ⁴, τ⁵, each (d,)
+    t = np.asarray(tau, dtype=float)[:, None]
+    c = t**3 * (a3 + t * (a4 + t * a5))
+    cd = t**2 * (3 * a3 + t * (4 * a4 + t * 5 * a5)) / T
+    cdd = t * (6 * a3 + t * (12 * a4 + t * 20 * a5)) / T**2
+    bound = (_QUINTIC_MAX @ np.abs(w)) / np.array([T, T**2, T**3])[:, None]
+    return c, cd, cdd, bound
+
+
+def _sample(traj: Trajectory, start: tuple[np.ndarray, np.ndarray], end: tuple[np.ndarray, np.ndarray], dt: float,
+            lim: ArrayLimits) -> tuple[np.ndarray, ...] | None:
+    """Samples at 0, dt, …, duration (inclusive) of a solve from ``start`` to ``end`` (each (position,
+    velocity), (6,) each, at zero acceleration), corrected to reach ``end`` exactly (:func:`_end_correction`).
+
+    Returns ``(P, V, A)`` each ``(n + 1, 6)``, or None when the correction does not fit within the margin
+    between ``lim`` and the limits the solve used.
+    """
     n = max(1, int(round(traj.duration / dt)))
     P = np.empty((n + 1, DOF))
     V = np.empty((n + 1, DOF))
@@ -191,7 +256,15 @@ def _sample(traj: Trajectory, q0: np.ndarray, q1: np.ndarray, dt: float) -> tupl
     for k in range(n + 1):
         p, v, a = traj.at_time(min(k * dt, traj.duration))
         P[k], V[k], A[k] = p, v, a
-    P[0], P[-1] = q0, q1
+    err = np.stack([end[0] - P[-1], end[1] - V[-1], -A[-1]])
+    if np.any(err):
+        c, cd, cdd, bound = _end_correction(n * dt, np.arange(n + 1) / n, err)
+        if np.any(bound > LIMIT_MARGIN * np.stack([lim.velocity, lim.acceleration, lim.jerk])):
+            log.debug("end-state error %s does not fit the margin on a %.3f s edge", np.abs(err).max(axis=1), n * dt)
+            return None
+        P, V, A = P + c, V + cd, A + cdd
+    P[0], V[0], A[0] = start[0], start[1], 0.0
+    P[-1], V[-1], A[-1] = end[0], end[1], 0.0  # the correction reached them to rounding: now to the last bit
     return P, V, A
 
 
@@ -202,17 +275,25 @@ def _line(q0: np.ndarray, q1: np.ndarray, lim: ArrayLimits, dt: float) -> tuple[
     The limits of s are the tightest joint's (v_j / |Δq_j| etc.), so every joint stays within its
     own limits and all joints start, cruise and stop together. (ruckig's 6-DoF ``Phase`` mode falls
     back to time synchronisation in some rest-to-rest cases — found by the property tests — and
-    then leaves the line; the 1-D form cannot.)
+    then leaves the line; the 1-D form cannot.) The solve runs within the margin (:data:`LIMIT_MARGIN`)
+    and s is corrected to end at exactly (1, 0, 0) (:func:`_end_correction`, on the line). A rest-to-rest
+    move of s over 1 lasts T ≥ (32 / j_s)^(1/3) (the jerk-limited minimum), so the correction of a position
+    error δ ≤ 1e-8 (ruckig's precision) has a jerk ≤ 60 δ / T³ ≤ 2e-8 · j_s: far within the margin.
+
+    Raises:
+        TrajectoryError: ruckig fails, or (never seen) its end error does not fit the margin.
     """
     d = q1 - q0
     ad = np.abs(d)
     moving = ad > 0
+    v_s = float(np.min(lim.velocity[moving] / ad[moving]))
+    a_s = float(np.min(lim.acceleration[moving] / ad[moving]))
+    j_s = float(np.min(lim.jerk[moving] / ad[moving]))
+    k = 1.0 - LIMIT_MARGIN
     inp = InputParameter(1)
     inp.current_position, inp.target_position = [0.0], [1.0]
     inp.current_velocity = inp.current_acceleration = inp.target_velocity = inp.target_acceleration = [0.0]
-    inp.max_velocity = [float(np.min(lim.velocity[moving] / ad[moving]))]
-    inp.max_acceleration = [float(np.min(lim.acceleration[moving] / ad[moving]))]
-    inp.max_jerk = [float(np.min(lim.jerk[moving] / ad[moving]))]
+    inp.max_velocity, inp.max_acceleration, inp.max_jerk = [v_s * k], [a_s * k], [j_s * k]
     inp.duration_discretization = DurationDiscretization.Discrete
     traj = Trajectory(1)
     try:
@@ -223,9 +304,16 @@ def _line(q0: np.ndarray, q1: np.ndarray, lim: ArrayLimits, dt: float) -> tuple[
         raise TrajectoryError(f"ruckig could not solve the segment ({res})")
     n = max(1, int(round(traj.duration / dt)))
     S = np.empty((n + 1, 3))
-    for k in range(n + 1):
-        p, v, a = traj.at_time(min(k * dt, traj.duration))
-        S[k] = p[0], v[0], a[0]
+    for i in range(n + 1):
+        p, v, a = traj.at_time(min(i * dt, traj.duration))
+        S[i] = p[0], v[0], a[0]
+    err = np.array([[1.0 - S[-1, 0]], [-S[-1, 1]], [-S[-1, 2]]])
+    if np.any(err):
+        c, cd, cdd, bound = _end_correction(n * dt, np.arange(n + 1) / n, err)
+        if np.any(bound[:, 0] > LIMIT_MARGIN * np.array([v_s, a_s, j_s])):
+            raise TrajectoryError(f"ruckig's end error {np.abs(err).max():.2g} on a {n * dt:.3f} s edge does not fit "
+                                  "the limit margin")
+        S += np.concatenate([c, cd, cdd], axis=1)
     S[0] = 0.0, 0.0, 0.0
     S[-1] = 1.0, 0.0, 0.0
     P = q0 + np.outer(S[:, 0], d)
@@ -309,11 +397,12 @@ def time_parameterize(
     vel = np.zeros_like(wp) if mode == "phase" else _waypoint_velocities(wp, lim, blend_fraction)
     pieces: list[tuple[np.ndarray, np.ndarray, np.ndarray] | None] = [None] * n_edges
 
-    def solve_edge(i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def solve_edge(i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """The edge's samples; None for a blended edge whose end correction does not fit (it must rest)."""
         if not np.any(vel[i]) and not np.any(vel[i + 1]):
             return _line(wp[i], wp[i + 1], lim, dt)
-        tr = _solve(wp[i], wp[i + 1], vel[i], vel[i + 1], lim, dt)
-        return _sample(tr, wp[i], wp[i + 1], dt)
+        tr = _solve(wp[i], wp[i + 1], vel[i], vel[i + 1], _margin(lim), dt)
+        return _sample(tr, (wp[i], vel[i]), (wp[i + 1], vel[i + 1]), dt, lim)
 
     for i in range(n_edges):
         pieces[i] = solve_edge(i)
@@ -326,7 +415,7 @@ def time_parameterize(
             failed = [i for i in range(n_edges) if checked[i]]
             if not failed:
                 break
-            log.debug("blended edges %s failed re-validation; resting at their ends", failed)
+            log.debug("blended edges %s failed re-validation (or their end correction); resting at their ends", failed)
             redo: set[int] = set()
             for i in failed:
                 vel[i] = 0.0
@@ -335,6 +424,8 @@ def time_parameterize(
             for k in sorted(redo):
                 pieces[k] = solve_edge(k)
                 checked.pop(k, None)
+    if any(p is None for p in pieces):  # cannot happen: each round turns every failed edge into a rest-to-rest line
+        raise TrajectoryError("blended time parameterisation did not converge")
     P = np.concatenate([pieces[0][0]] + [p[0][1:] for p in pieces[1:]])  # type: ignore[index]
     V = np.concatenate([pieces[0][1]] + [p[1][1:] for p in pieces[1:]])  # type: ignore[index]
     A = np.concatenate([pieces[0][2]] + [p[2][1:] for p in pieces[1:]])  # type: ignore[index]
