@@ -175,7 +175,7 @@ def sdk():
 @pytest.mark.slow
 def test_a_whole_recorded_harvest_through_the_controller_double(scene, sdk, tmp_path):
     """The real-arm path in wall time (about 30 s): start at home, unfold, pick and place, holds while
-    perceiving and planning, return home; judged on the controller double's packet log."""
+    perceiving and planning and until the plant is still, return home; judged on the controller double's packet log."""
     from z1_harvest_dryrun import run_through_double
 
     sc, world, rec = scene
@@ -190,6 +190,10 @@ def test_a_whole_recorded_harvest_through_the_controller_double(scene, sdk, tmp_
     assert s["longest_sdk_call_s"] < 2.0
     # the recording does not change, so a picked fruit is still seen where it hung: an honest failure
     assert all(o in ("failed", "abstain", "not_observed", "plan_failed") for _, o in s["outcomes"])
+    # after each pick the arm held over the basket until the (unchanging) scene was seen still: 3 frames; the place
+    # was planned around the neighbour models (or, failing that, the static scene)
+    assert s["holds"] and all(h["still"] and h["frames"] == 3 for h in s["holds"]), s["holds"]
+    assert len(s["transfers"]) == len(s["holds"]) and all(t["around"] in ("neighbours", "static") for t in s["transfers"])
 
 
 def test_declined_confirmation_moves_nothing(scene, sdk, tmp_path):
@@ -246,3 +250,125 @@ def test_bad_camera_and_realsense_without_handeye(scene, tmp_path):
         run_real_harvest(sc, "realsense", RealHarvestSettings(), tmp_path)
     with pytest.raises(UserError, match="not a recording"):
         run_real_harvest(sc, f"recorded:{tmp_path}", RealHarvestSettings(method="centroid-partial"), tmp_path)
+
+
+def _z1_virtual_arm(robot):
+    """The Z1 backend's own dry run (no SDK: an ideal arm through the safety layer, a virtual clock that jumps),
+    standing at the ready pose."""
+    from uncle_exec.execution.clock import VirtualClock
+    from uncle_exec.execution.z1 import Z1Backend
+    from uncle_exec.planning.trajectory import time_parameterize
+
+    backend = Z1Backend(fk=robot.fk, dry_run=True, clock=VirtualClock())
+    q = robot.q_ready
+    assert backend.execute(time_parameterize(np.array([q, q]), z1_limits(), 0.002)).ok  # one sample: it stands there
+    return backend
+
+
+class _Perceptions:
+    """Counts the perceptions of a harvest (the observer hook is called once per frame perceived)."""
+
+    wants_details = False
+
+    def __init__(self):
+        self.n = 0
+
+    def __getattr__(self, name):
+        return lambda *a, **k: {} if name == "close" else None
+
+    def on_perception(self, t, frame, observations):
+        self.n += 1
+
+
+def test_the_real_hold_waits_until_the_frames_agree_and_is_capped(tmp_path):
+    """The real arm's hold after a pick on frames where one fruit moves: it goes on once every fruit still to pick
+    kept its perceived centre within 2 mm over 3 frames 0.2 s apart (on the arm's clock), waits a whole window
+    after a far spread, ignores the fruit it excludes, and ends at 4 s while the scene keeps moving."""
+    import pybullet as p
+
+    from uncle_exec.harvest.settle import SETTLE
+    from uncle_exec.perception.sources import FrameRecorder, SimCameraSource
+    from uncle_exec.real.harvest import RealHarvester
+    from uncle_exec.real.perception import FrameFeed, body_map
+
+    sc = load_scenario(SCENARIO)
+    # offsets [mm] of one fruit along world y, one per frame: frame 0 at rest (the first perception), then the holds
+    hold0 = [5.0, -5.0, 3.0]                                  # the moving fruit is the one excluded: 3 frames
+    hold1 = [5.0, -5.0, 3.0, 0.5, 0.0, 0.0]                   # spread 10 mm > 8 mm: a 0.6 s wait, then 3 frames agree
+    hold2 = [1.5, -1.5] * 11                                  # 3 mm: never still, never far: capped at 4 s
+    with World.build(sc) as world:
+        world.settle(1.0)
+        moved = world.fruits[0].fruit_id
+        body = world.fruits[moved].body_id
+        pos, orn = p.getBasePositionAndOrientation(body, physicsClientId=world.client)
+        meta = {"source": "sim", "seed": int(world.seed), "n_fruit": len(world.fruits),
+                "body_to_fruit": {str(b): int(f) for b, f in world.body_to_fruit.items()}}
+        src = SimCameraSource(world, np.random.default_rng(world.seed))
+        q = world.arm.get_q()
+        with FrameRecorder(tmp_path / "frames", meta) as rec:
+            for dy in [0.0] + hold0 + hold1 + hold2:
+                p.resetBasePositionAndOrientation(body, [pos[0], pos[1] + 1e-3 * dy, pos[2]], orn,
+                                                  physicsClientId=world.client)
+                rec.write(src.read(), q=q, T_base_tcp=world.robot.fk(q))
+        robot = world.robot
+    source = RecordedSource(tmp_path / "frames")
+    backend = _z1_virtual_arm(robot)
+    h = RealHarvester(sc, FrameFeed(source), RealHarvestSettings(method="centroid-partial", detector="sim",
+                      neighbour_clouds="partial", dry_run=False, seed=int(meta["seed"])), tmp_path, backend=backend,
+                      robot=robot, body_to_fruit=body_map(meta), known_fruit=len(meta["body_to_fruit"]))
+    first = h.perceive()
+    h.centroids = {f: o.centroid_world.copy() for f, o in first.observations.items() if o.observed}
+    other = next(f for f in h.centroids if f != moved)
+    assert moved in h.centroids and len(h.centroids) >= 2
+    t0 = backend.clock.now()
+
+    out = h.hold_until_still(moved)  # the moving fruit is the one just picked: only the others are watched
+    assert out["still"] and out["frames"] == SETTLE.frames and h._reuse.frame_index == 3
+    assert out["waited_s"] == pytest.approx(2 * SETTLE.period_s)
+    assert backend.clock.now() - t0 == pytest.approx(SETTLE.hold_s + 2 * SETTLE.period_s)
+
+    out = h.hold_until_still(other)
+    assert out["still"] and out["frames"] == 6 and h._reuse.frame_index == 3 + 6
+    # frames at 0, 0.2, 0.4 s (10 mm apart: far), a whole window later at 1.0, then 1.2 and 1.4 s (agreeing)
+    assert out["waited_s"] == pytest.approx(2 * SETTLE.period_s + SETTLE.frames * SETTLE.period_s + 2 * SETTLE.period_s)
+    assert out["spread_mm"] < 1.0
+    # the watched fruit's centroid is now where the last frame saw it (back at rest, within the perception noise)
+    assert np.linalg.norm(h.centroids[moved] - first.observations[moved].centroid_world) < 1e-3
+
+    out = h.hold_until_still(other)
+    n_cap = int(round(SETTLE.max_wait_s / SETTLE.period_s)) + 1  # a frame at 0, 0.2, …, 4.0 s
+    assert not out["still"] and out["moving"] == moved and out["frames"] == n_cap
+    assert out["waited_s"] == pytest.approx(SETTLE.max_wait_s) and 2.0 < out["spread_mm"] < 8.0
+
+
+def test_a_real_run_holds_after_each_pick_and_places_around_the_neighbours(scene, tmp_path):
+    """The real-arm execution path (Z1 backend without the SDK: its virtual arm and clock) on the still recording:
+    after each pick the hold ends after 3 frames, the last one is the next attempt's perception, and the place is
+    planned around the pick's neighbour models, as the records say."""
+    from uncle_exec.harvest.settle import SETTLE
+    from uncle_exec.real.harvest import RealHarvester
+    from uncle_exec.real.perception import FrameFeed, body_map
+
+    sc, world, rec = scene
+    source = RecordedSource(rec)
+    seen = _Perceptions()
+    h = RealHarvester(sc, FrameFeed(source), RealHarvestSettings(method="centroid-partial", detector="sim",
+                      neighbour_clouds="partial", dry_run=False, max_passes=1, plants=True,
+                      seed=int(source.metadata["seed"])), tmp_path, backend=_z1_virtual_arm(world.robot),
+                      robot=world.robot, body_to_fruit=body_map(source.metadata),
+                      known_fruit=int(source.metadata["n_fruit"]), observer=seen, confirm=lambda msg: True)
+    result = h.run()
+    picks = [r for r in result.records if "grip" in r.execution]
+    assert picks, [(r.fruit_id, r.outcome, r.reason) for r in result.records]
+    for r in picks:
+        s = r.execution["settle"]
+        assert s["still"] and s["frames"] == SETTLE.frames and s["waited_s"] == pytest.approx(2 * SETTLE.period_s)
+        assert r.plan["transfer"]["around"] in ("neighbours", "static")
+        assert r.execution["transfer"]["around"] in ("neighbours", "static")
+        # the recording does not change: the fruit is still seen where it hung, on the hold's last frame
+        assert r.outcome == "failed" and "still seen" in r.reason
+    # every fruit has neighbours in view: the place was planned around them (the count is the pick scene's models)
+    assert any(r.execution["transfer"] == {"around": "neighbours", "neighbours": len(world.fruits) - 1} for r in picks)
+    # perceptions: the first, one per attempt that did not follow a hold, and the holds' frames
+    after_hold = sum(1 for a, b in zip(result.records, result.records[1:]) if "settle" in a.execution)
+    assert seen.n == 1 + len(result.records) - after_hold + SETTLE.frames * len(picks)

@@ -2,8 +2,8 @@
 
 Runs :func:`uncle_exec.real.cli.run_real_harvest` without ``--dry-run`` against the controller double
 (started PASSIVE at home, as after power-on), so the full sequence runs in wall time — start-up, leaving
-home, every pick and place, the holds while perceiving and planning, the return home — and summarises the
-packet log the controller double kept (:func:`z1_controller_double.summarise`).
+home, every pick and place, the holds while perceiving and planning and until the plant is still after each
+pick, the return home — and summarises the packet log the controller double kept (:func:`z1_controller_double.summarise`).
 
     PYTHONPATH=$PWD .venv/bin/python tests/doubles/z1_harvest_dryrun.py greenhouse [--recording DIR] [--json]
 
@@ -55,6 +55,8 @@ def run_through_double(scenario: str, recording: Path | None, out_dir: Path, met
         return {
             "scenario": scenario, "method": method, "wall_s": wall, "confirmations": len(asked),
             "outcomes": [(r.fruit_id, r.outcome) for r in result.records], "streams": len(streams),
+            "holds": [r.execution["settle"] for r in result.records if "settle" in r.execution],
+            "transfers": [r.execution["transfer"] for r in result.records if "transfer" in r.execution],
             "streams_ok": sum(1 for s in streams if s["ok"]),
             "stream_commands": sum(int(s["n_commands"]) for s in streams) + 0,
             "max_tracking_error_rad": max((float(s["max_tracking_error"]) for s in streams), default=0.0),

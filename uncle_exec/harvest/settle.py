@@ -10,14 +10,19 @@ So the arm, its gripper open over the basket, holds while the camera watches: it
 next attempt as its perception (nothing moved since).
 
 Only what a real system has is used: the robot's own camera (the perception stage) and its record of which
-fruit it has taken or knocked off. World frame, m, s.
+fruit it has taken or knocked off. :func:`wait_until_still` is the criterion itself, on any "perceive now"
+callable and clock; :func:`hold_until_still` runs it in the simulated harvest and
+:meth:`uncle_exec.real.harvest.RealHarvester.hold_until_still` on the real arm (camera frames, the arm's clock).
+World frame, m, s.
 """
 
 from __future__ import annotations
 
 import logging
 from collections import deque
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -59,30 +64,40 @@ class SettleSettings:
 SETTLE = SettleSettings()
 
 
-def hold_until_still(h, exclude: set[int], settings: SettleSettings = SETTLE) -> dict:
-    """Hold the arm (``h.backend.stop``) until the fruit still hanging are still, as perceived.
+#: ``perceive() -> (frame, centres)``: one perception now; ``centres`` maps each fruit to watch to its perceived
+#: centre (3,) [m, world]; ``frame`` is whatever the caller hands on as the next attempt's perception.
+PerceiveFn = Callable[[], tuple[Any, Mapping[int, np.ndarray]]]
+
+
+def wait_until_still(perceive: PerceiveFn, now: Callable[[], float], sleep: Callable[[float], None],
+                     settings: SettleSettings = SETTLE) -> tuple[dict, Any]:
+    """Hold (``sleep``) until the watched fruit are still, as perceived; the one implementation of both executors.
+
+    Frames are ``period_s`` apart on the ``now`` clock, counted from the time each one was taken (a perception
+    that takes time, as on the real arm, does not stretch the spacing; in simulation it takes none).
 
     Args:
-        h: the :class:`~uncle_exec.harvest.loop.Harvester` (its backend, world and perception).
-        exclude: fruit ids not to watch (taken, dropped or knocked off: they may roll in the basket or on the floor).
+        perceive: one perception now (see :data:`PerceiveFn`); the fruit to watch are the caller's choice.
+        now: the clock [s] (simulated time, or the real arm's clock).
+        sleep: hold the arm for that many seconds (``backend.stop`` in simulation; the SDK's hold thread keeps
+            the real arm stiff while the caller sleeps).
         settings: the stillness criterion.
 
     Returns:
-        ``{"waited_s", "frames", "still", "spread_mm", "moving"}``: the hold after ``hold_s`` [s], frames
-        perceived, whether the criterion was met, the largest spread over the last frames [mm] and the fruit
-        it belongs to (None when still). ``h._reuse`` is set to the last frame for the next perception.
+        (``{"waited_s", "frames", "still", "spread_mm", "moving"}``, the last frame): the hold after ``hold_s``
+        [s], frames perceived, whether the criterion was met (False: the hold ran to ``max_wait_s``), the largest
+        spread over the last frames [mm] and the fruit it belongs to (None when still).
     """
-    world, backend = h.world, h.backend
     if settings.hold_s > 0.0:
-        backend.stop(settings.hold_s)
-    t0 = float(world.sim_time)
+        sleep(settings.hold_s)
+    t0 = float(now())
     window: deque = deque(maxlen=max(2, int(settings.frames)))
     spread, moving, n = float("inf"), None, 0
     while True:
-        obs = h._perceive()
+        t_frame = float(now())
+        frame, centres = perceive()
         n += 1
-        window.append({fid: np.asarray(o.centroid_world, dtype=float) for fid, o in obs.items()
-                       if o.observed and fid not in exclude and fid < 1000})
+        window.append({k: np.asarray(c, dtype=float) for k, c in centres.items()})
         hold = settings.period_s
         if len(window) == window.maxlen:
             spread, moving = _spread(list(window))
@@ -91,16 +106,41 @@ def hold_until_still(h, exclude: set[int], settings: SettleSettings = SETTLE) ->
             if spread > settings.far_factor * settings.tolerance_m:  # far from still: look again a window later
                 window.clear()
                 hold = settings.period_s * settings.frames
-        left = settings.max_wait_s - (float(world.sim_time) - t0)
+        t = float(now())
+        left = settings.max_wait_s - (t - t0)
         if left <= 1e-9:
             break
-        backend.stop(min(hold, left))
-    h._reuse = (world.sim_time, obs)  # the next attempt perceives nothing new: this frame is now
+        wait = min(t_frame + hold - t, left)
+        if wait > 0.0:
+            sleep(wait)
     still = spread <= settings.tolerance_m
-    out = {"waited_s": float(world.sim_time) - t0, "frames": n, "still": bool(still),
+    out = {"waited_s": float(now()) - t0, "frames": n, "still": bool(still),
            "spread_mm": float(1e3 * spread) if np.isfinite(spread) else None, "moving": None if still else moving}
     log.info("settle: %.2f s, %d frames, %s (spread %.1f mm%s)", out["waited_s"], n, "still" if still else "still moving",
              1e3 * spread if np.isfinite(spread) else float("nan"), "" if still else f", fruit {moving}")
+    return out, frame
+
+
+def hold_until_still(h, exclude: set[int], settings: SettleSettings = SETTLE) -> dict:
+    """The simulated executor's hold: :func:`wait_until_still` on the harvester's perception and simulated time.
+
+    Args:
+        h: the :class:`~uncle_exec.harvest.loop.Harvester` (its backend, world and perception).
+        exclude: fruit ids not to watch (taken, dropped or knocked off: they may roll in the basket or on the floor).
+        settings: the stillness criterion.
+
+    Returns:
+        The hold's record (see :func:`wait_until_still`). ``h._reuse`` is set to the last frame for the next
+        perception.
+    """
+    world = h.world
+
+    def perceive():
+        obs = h._perceive()
+        return obs, {fid: o.centroid_world for fid, o in obs.items() if o.observed and fid not in exclude and fid < 1000}
+
+    out, obs = wait_until_still(perceive, lambda: float(world.sim_time), h.backend.stop, settings)
+    h._reuse = (world.sim_time, obs)  # the next attempt perceives nothing new: this frame is now
     return out
 
 

@@ -7,8 +7,9 @@ trajectory is generated with the safety layer's own limits (``SafetyLayer.trajec
 SDK period (0.002 s) and streamed through it to :class:`~uncle_exec.execution.z1.Z1Backend`.
 
 The random stream is the simulated one: ``default_rng([seed, 7919])`` drawn in the same order
-(first perception, then per fruit: perception, decision), so a recording rendered from the simulator
-gives the decisions the simulated run takes on those frames.
+(first perception, then per fruit: perception, decision, and after a pick the frames of the hold until
+still, whose last one is the next fruit's perception), so a recording rendered from the simulator gives
+the decisions the simulated run takes on those frames.
 
 Dry run (``dry_run=True``): nothing is sent and the arm is not needed. Every fruit is planned from the
 arm's present joint state (the arm does not move between fruit), the pick and the place are
@@ -21,10 +22,19 @@ passed), ``abstain``, ``plan_failed`` (planner, time parameterisation or safety 
 Real run: the Z1 session starts at the folded home pose (q = 0, which the collision model cannot plan
 from), so after a confirmation (type ``yes``) the arm first moves along a straight joint line to the ready
 pose; then per fruit: open the jaws, transit,
-approach, close, lift, retreat, re-plan the place from the measured joints, place, open. A refused or
-aborted stream stops the run (the remaining fruit are left untouched). Whether the fruit came off is
-checked by looking again: ``success`` means it is no longer seen where it hung (the basket is not
-observed), ``failed`` says why not.
+approach, close, lift, retreat, re-plan the place from the measured joints, place, open, and hold over
+the basket until the plant is still. A refused or aborted stream stops the run (the remaining fruit are
+left untouched). Whether the fruit came off is checked on the hold's last frame: ``success`` means it is
+no longer seen where it hung (the basket is not observed), ``failed`` says why not.
+
+What the simulated executor does after a pick, the real one does with the same code: the place is planned
+around the pick's neighbour fruit models and the static scene, around the static scene alone only when no
+such path exists (:func:`~uncle_exec.harvest.transfer.plan_transfer_from`; ``plan.transfer`` for the place
+planned from the retreat pose, ``execution.transfer`` for the one re-planned from the measured joints), and
+after the jaws open the arm holds while the camera watches, until every fruit still to pick has kept its
+perceived centre within 2 mm over 3 frames 0.2 s apart, at most 4 s
+(:func:`~uncle_exec.harvest.settle.wait_until_still` on this camera and the arm's clock; ``execution.settle``:
+waited s, frames, still or capped, spread).
 """
 
 from __future__ import annotations
@@ -41,6 +51,8 @@ import numpy as np
 
 from ..errors import UserError
 from ..harvest.observe import NULL_OBSERVER
+from ..harvest.settle import SETTLE, SettleSettings, wait_until_still
+from ..harvest.transfer import plan_transfer_from
 from ..harvest.loop import FruitRecord, HarvestResult, _summarise, decision_record, order_nearest_first, plan_first_feasible
 from .perception import FrameFeed, PerceivedFrame, observe_frame, track
 from .scene import basket_drop_pose, robot_base_pose, static_scene_specs
@@ -103,6 +115,7 @@ class RealHarvester:
         known_fruit: fruit ids ``0 … n−1`` known to exist (simulated recordings); 0 on real scenes.
         q_start: arm joints [rad] for a dry run (default: the frame's stored ``q`` or ``q_ready``).
         arm_version: the Z1's controller version for a dry run's limits (a real run takes the backend's).
+        settle: the hold until still after each pick (real runs).
     """
 
     scenario: Any
@@ -119,6 +132,7 @@ class RealHarvester:
     completion_model: Any = None
     records: list[FruitRecord] = field(default_factory=list)
     observer: Any = None  # a harvest.observe.HarvestObserver (--record); None: nothing watches
+    settle: SettleSettings = SETTLE
 
     def __post_init__(self) -> None:
         from ..execution.safety import SafetyLayer
@@ -137,7 +151,6 @@ class RealHarvester:
         self.strategy = resolve_strategy(s.method)
         self.seed = int(self.scenario.seed if s.seed is None else s.seed)
         self.rng = np.random.default_rng([self.seed, 7919])  # the simulated harvest's stream
-        self.verify_rng = np.random.default_rng([self.seed, 7919, 1])
         self.T_world_base = robot_base_pose(self.scenario)
         self.static_specs = static_scene_specs(self.scenario, self.seed, plants=s.plants)
         self.drop_pose = basket_drop_pose(self.scenario)
@@ -158,6 +171,7 @@ class RealHarvester:
         self.trajectory_files: list[Path] = []
         self.observer = self.observer or NULL_OBSERVER
         self.clock_s = 0.0  # the run's motion clock [s]: streamed (or dry-run checked) trajectory time so far
+        self._reuse: PerceivedFrame | None = None  # the hold's last frame: the next attempt's perception
         if self.backend is not None and not s.dry_run:
             self.backend.state_observers.append(self.observer.on_arm_state)
         self.observer.on_start(None, self.robot, self.T_world_base)
@@ -240,7 +254,7 @@ class RealHarvester:
         rec = FruitRecord(fruit_id=fid, pass_index=pass_index, order=order, outcome="failed", reason="")
         self.observer.on_attempt(fid, pass_index, self._now())
         t0 = time.perf_counter()
-        pf = self.perceive()
+        pf, self._reuse = self._reuse or self.perceive(), None  # nothing moved since the hold's last frame
         timings["perception"] = time.perf_counter() - t0
         obs = track(fid, self.centroids.get(fid), pf.observations, self.stable_ids)
         if obs is None or not obs.observed:
@@ -275,7 +289,7 @@ class RealHarvester:
     def _plan(self, fid: int, instance: int, grasp: list, pf: PerceivedFrame, rec: FruitRecord, timings: dict[str, float],
               extras: dict[str, np.ndarray]) -> dict[str, Any] | None:
         """Pick and place paths → trajectories (``None`` and a ``plan_failed`` record on failure)."""
-        from ..planning import PlanFailure, PlanningScene, plan_place
+        from ..planning import PlanFailure, PlanningScene
         from ..planning.trajectory import TrajectoryError, parameterize_segments
 
         t0 = time.perf_counter()
@@ -290,13 +304,12 @@ class RealHarvester:
             rec.plan = {"status": "failed", "stage": plan.stage, "reason": plan.reason, "detail": plan.detail,
                         "seconds": timings["planning"], "checks": plan.checks, "grasps_tried": failures}
             return None
-        place = plan_place(PlanningScene(self.robot, self.T_world_base, list(self.static_specs), plan.q_retreat),
-                           plan.q_retreat, self.drop_pose, self.profile, attached_radius=plan.attached_radius)
+        place, transfer = self._plan_transfer(plan.q_retreat, obstacles, plan.attached_radius)
         timings["planning"] = time.perf_counter() - t0
         rec.plan = {"status": "ok", "method": plan.method, "seconds": timings["planning"], "checks": plan.checks,
                     "timings": {k: float(v) for k, v in plan.timings.items()}, "q_start": q0.tolist(),
                     "finger_width": float(plan.finger_width), "attached_radius": float(plan.attached_radius),
-                    "grasp_rank": used, "grasps_tried": failures + ["ok"]}
+                    "grasp_rank": used, "grasps_tried": failures + ["ok"], "transfer": transfer}
         if isinstance(place, PlanFailure):
             rec.outcome, rec.reason = "plan_failed", f"place: {place}"
             rec.plan.update({"status": "failed", "stage": "place", "reason": place.reason, "detail": place.detail})
@@ -314,7 +327,14 @@ class RealHarvester:
         files = {k: str(self._write_trajectory(f"pass{rec.pass_index}_fruit{fid}_{k}", t).relative_to(self.out_dir))
                  for k, t in trajs.items()}
         rec.plan["trajectories"] = files
-        return {"trajs": trajs, "plan": plan, "q0": q0}
+        return {"trajs": trajs, "plan": plan, "q0": q0, "obstacles": obstacles}
+
+    def _plan_transfer(self, q: np.ndarray, pick_obstacles: list, attached_radius: float) -> tuple[Any, dict]:
+        """The place from ``q`` around the pick's neighbour models and the static scene (as the simulated executor
+        plans it, :func:`~uncle_exec.harvest.transfer.plan_transfer_from`); (path or PlanFailure, what it was
+        planned around)."""
+        return plan_transfer_from(self.robot, self.T_world_base, list(self.static_specs), q, self.drop_pose,
+                                  self.profile, pick_obstacles, attached_radius)
 
     def _check(self, planned: dict[str, Any], rec: FruitRecord) -> None:
         """Dry run: every trajectory through the safety layer, joined end to start."""
@@ -358,7 +378,7 @@ class RealHarvester:
         return self._confirmed
 
     def _execute(self, fid: int, planned: dict[str, Any], rec: FruitRecord, timings: dict[str, float]) -> None:
-        from ..planning import PlanFailure, PlanningScene, plan_place
+        from ..planning import PlanFailure
         from ..planning.trajectory import parameterize_segments
 
         trajs, plan, backend, robot = planned["trajs"], planned["plan"], self.backend, self.robot
@@ -391,8 +411,7 @@ class RealHarvester:
                 ok = ok and run(name, trajs[name])
         if ok:
             q = np.asarray(backend.state().q, float)
-            place = plan_place(PlanningScene(robot, self.T_world_base, list(self.static_specs), q), q, self.drop_pose,
-                               self.profile, attached_radius=plan.attached_radius)
+            place, rec.execution["transfer"] = self._plan_transfer(q, planned["obstacles"], plan.attached_radius)
             if isinstance(place, PlanFailure):
                 ok, rec.reason = False, f"place re-plan from the measured joints: {place}"
             else:
@@ -403,19 +422,53 @@ class RealHarvester:
         timings["execution"] = time.perf_counter() - t_exec
         rec.execution["streams"] = reports
         rec.execution["ok"] = bool(ok)
+        if "grip" in rec.execution and self.stopped is None:
+            # the jaws closed on the plant and opened again: hold until it is still (its last frame is the next look)
+            t0 = time.perf_counter()
+            rec.execution["settle"] = self.hold_until_still(fid)
+            timings["settle"] = time.perf_counter() - t0
         if not ok:
             rec.outcome = "failed"
             return
-        # look again: is the fruit gone from where it hung?
-        t0 = time.perf_counter()
-        again = self.perceive(self.verify_rng)
-        timings["verification"] = time.perf_counter() - t0
-        still = track(fid, self.centroids.get(fid), again.observations, self.stable_ids)
+        # is the fruit gone from where it hung? (the hold's last frame)
+        last = self._reuse if self._reuse is not None else self.perceive()
+        still = track(fid, self.centroids.get(fid), last.observations, self.stable_ids)
         rec.detached = still is None or not still.observed
         if rec.detached:
             rec.outcome, rec.reason = "success", "picked and placed; the fruit is no longer seen where it hung (basket not observed)"
         else:
             rec.outcome, rec.reason = "failed", "not detached: the fruit is still seen where it hung"
+
+    def hold_until_still(self, fid: int) -> dict:
+        """Hold the arm (the SDK's thread keeps it stiff) until the fruit still to pick are still in the camera:
+        :func:`~uncle_exec.harvest.settle.wait_until_still` on this feed and the arm's clock.
+
+        Watched: every fruit of :attr:`centroids` but ``fid`` and those detached earlier, each tracked from where
+        it was seen last (:func:`~uncle_exec.real.perception.track`: the same id with simulator ids, else the
+        nearest detection within :data:`~uncle_exec.real.perception.TRACK_GATE`). Their centroids are updated to
+        the last frame, which becomes the next attempt's perception.
+
+        Returns:
+            The hold's record (``waited_s`` after the first ``hold_s``, ``frames``, ``still``: False when it ran to
+            ``max_wait_s``, ``spread_mm``, ``moving``).
+        """
+        clock = self.backend.clock
+        gone = {int(fid)} | {int(r.fruit_id) for r in self.records if r.detached}
+        seen = {k: c.copy() for k, c in self.centroids.items() if k not in gone}
+
+        def perceive() -> tuple[PerceivedFrame, dict[int, np.ndarray]]:
+            pf = self.perceive()
+            centres = {}
+            for k in seen:
+                o = track(k, seen[k], pf.observations, self.stable_ids)
+                if o is not None and o.observed:
+                    centres[k] = seen[k] = np.asarray(o.centroid_world, float).copy()
+            return pf, centres
+
+        out, self._reuse = wait_until_still(perceive, clock.now, lambda s: clock.sleep_until(clock.now() + s),
+                                            self.settle)
+        self.centroids.update(seen)
+        return out
 
     def leave_home(self) -> None:
         """Real run from the folded home pose: confirm, then a straight joint move to ``q_ready``."""
