@@ -6,6 +6,7 @@ frames) and ``decide``, drawn from the simulated harvest's random stream in the 
 
 import dataclasses
 import json
+from dataclasses import replace
 import sys
 from pathlib import Path
 
@@ -283,7 +284,7 @@ class _Perceptions:
 def test_the_real_hold_waits_until_the_frames_agree_and_is_capped(tmp_path):
     """The real arm's hold after a pick on frames where one fruit moves: it goes on once every fruit still to pick
     kept its perceived centre within 2 mm over 3 frames 0.2 s apart (on the arm's clock), waits a whole window
-    after a far spread, ignores the fruit it excludes, and ends at 4 s while the scene keeps moving."""
+    after a far spread, ignores the fruit it excludes, and ends at its cap while the scene keeps moving."""
     import pybullet as p
 
     from uncle_exec.harvest.settle import SETTLE
@@ -295,7 +296,7 @@ def test_the_real_hold_waits_until_the_frames_agree_and_is_capped(tmp_path):
     # offsets [mm] of one fruit along world y, one per frame: frame 0 at rest (the first perception), then the holds
     hold0 = [5.0, -5.0, 3.0]                                  # the moving fruit is the one excluded: 3 frames
     hold1 = [5.0, -5.0, 3.0, 0.5, 0.0, 0.0]                   # spread 10 mm > 8 mm: a 0.6 s wait, then 3 frames agree
-    hold2 = [1.5, -1.5] * 11                                  # 3 mm: never still, never far: capped at 4 s
+    hold2 = [1.5, -1.5] * 3                                   # 3 mm: never still, never far: capped (at 1 s here)
     with World.build(sc) as world:
         world.settle(1.0)
         moved = world.fruits[0].fruit_id
@@ -335,10 +336,10 @@ def test_the_real_hold_waits_until_the_frames_agree_and_is_capped(tmp_path):
     # the watched fruit's centroid is now where the last frame saw it (back at rest, within the perception noise)
     assert np.linalg.norm(h.centroids[moved] - first.observations[moved].centroid_world) < 1e-3
 
+    h.settle = replace(SETTLE, max_wait_s=1.0)  # the cap as it works at 4 s, in fewer frames
     out = h.hold_until_still(other)
-    n_cap = int(round(SETTLE.max_wait_s / SETTLE.period_s)) + 1  # a frame at 0, 0.2, …, 4.0 s
-    assert not out["still"] and out["moving"] == moved and out["frames"] == n_cap
-    assert out["waited_s"] == pytest.approx(SETTLE.max_wait_s) and 2.0 < out["spread_mm"] < 8.0
+    assert not out["still"] and out["moving"] == moved and out["frames"] == 6  # a frame at 0, 0.2, …, 1.0 s
+    assert out["waited_s"] == pytest.approx(1.0) and 2.0 < out["spread_mm"] < 8.0
 
 
 def test_a_real_run_holds_after_each_pick_and_places_around_the_neighbours(scene, tmp_path):
