@@ -137,7 +137,8 @@ def hold_until_still(h, exclude: set[int], settings: SettleSettings = SETTLE) ->
 
     def perceive():
         obs = h._perceive()
-        return obs, {fid: o.centroid_world for fid, o in obs.items() if o.observed and fid not in exclude and fid < 1000}
+        watched = {fid: o.centroid_world for fid, o in obs.items() if o.observed and fid not in exclude and fid < 1000}
+        return obs, watched
 
     out, obs = wait_until_still(perceive, lambda: float(world.sim_time), h.backend.stop, settings)
     h._reuse = (world.sim_time, obs)  # the next attempt perceives nothing new: this frame is now

@@ -219,7 +219,8 @@ _QUINTIC = np.array([[10.0, -15.0, 6.0], [-4.0, 7.0, -3.0], [0.5, -1.0, 0.5]])
 _QUINTIC_MAX = np.array([[1.875, 1.0, 0.068], [5.774, 3.941, 1.0], [60.0, 36.0, 9.0]])
 
 
-def _end_correction(T: float, tau: np.ndarray, err: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def _end_correction(T: float, tau: np.ndarray, err: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The quintic that takes out a piece's end-state error, sampled at ``tau`` = t / T.
 
     Args:
