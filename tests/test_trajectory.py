@@ -243,6 +243,19 @@ def test_blended_seam_does_not_step_when_ruckig_stops_short():
     np.testing.assert_array_equal(tr.q[-1], wp[-1])
 
 
+@pytest.mark.parametrize("seed, dt", [(1724, 0.002), (3931085737, 1 / 240)])
+def test_blended_cases_that_stepped_at_a_seam_stay_within_every_limit(seed, dt):
+    """The largest seam overshoots found over 4,000 seeds of the property test's generator (101.6 rad/s³ at 500 Hz for
+    seed 1724, 100.03 at 240 Hz for 3931085737), now within every limit with no tolerance."""
+    from uncle_exec.planning.trajectory import polyline_tube
+
+    wp = _drifting_path(seed)
+    q = time_parameterize(wp, LIM, dt, mode="blended", validity=polyline_tube(wp, 0.01)).q
+    assert np.all(np.abs(np.diff(q, 3, axis=0)) / dt**3 <= LIM.jerk)
+    assert np.all(np.abs(np.diff(q, 2, axis=0)) / dt**2 <= LIM.acceleration)
+    assert np.all(np.abs(np.diff(q, axis=0)) / dt <= LIM.velocity)
+
+
 def test_end_correction_reaches_the_target_state_within_its_bound():
     """The quintic that takes out a piece's end error: zero with its first two derivatives at the start, exactly
     the error at the end, and its largest velocity / acceleration / jerk below the stated bound (checked on a
