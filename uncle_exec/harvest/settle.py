@@ -1,8 +1,9 @@
 """Hold until the plant is still: the executor's wait after a pick (or a push) before it looks again.
 
-A fruit coming free releases its truss: the truss springs back and its other fruit swing on their
-peduncles, 20-100 mm peak to peak (measured with the per-phase contact log), as lightly damped pendulums
-(1.7-2.7 Hz). A fixed short hold leaves them swinging when the next target is perceived, and the grasp
+A fruit coming free releases its truss: the truss springs back and its other fruit move to a new rest 1.7-17.5 mm
+away (median 5.4 mm) and swing about it on their peduncles, as lightly damped pendulums (1.5-2.7 Hz): up to ~10 mm
+from the rest in the first 0.6 s, below 0.5 mm after 3 s (``uncle-exec scene probe clustered --decay``, BENCHMARKS.md
+"The swing after a pick"). A fixed short hold leaves them swinging when the next target is perceived, and the grasp
 planned on that picture closes where the fruit no longer is ("not detached", "fruit missed the basket").
 So the arm, its gripper open over the basket, holds while the camera watches: it perceives every
 ``period_s`` and goes on once every fruit still to pick has kept its perceived centre within
@@ -45,7 +46,7 @@ class SettleSettings:
 
     # 0.5 s: the hold the executor always had (the fruit leaves the jaws and falls ~0.15 m into the basket).
     hold_s: float = 0.5
-    # 3 frames 0.2 s apart span 0.4 s: at every swing period seen (0.37-0.59 s, 1.7-2.7 Hz) they fall 0.34-0.54
+    # 3 frames 0.2 s apart span 0.4 s: at every swing period seen (0.37-0.67 s, 1.5-2.7 Hz) they fall 0.30-0.54
     # of a period apart, never twice per period (where samples of a swing can coincide), so three frames cannot
     # agree within the tolerance while a fruit swings by more than about it.
     period_s: float = 0.2
@@ -55,6 +56,8 @@ class SettleSettings:
     tolerance_m: float = 0.002
     # 4 s: a 50 mm swing of a 2 Hz pendulum decays below 2 mm in ln(25) / (zeta omega) = 2.6 s at zeta = 0.1 and
     # 5.1 s at the lightest damping the scenes draw (zeta = 0.05): the hold covers zeta >= 0.065 and is bounded.
+    # The swings measured on the plant (<= ~10 mm, decaying at >= the sampled zeta) need at most ln(5) / (zeta omega)
+    # = 3.4 s at zeta = 0.05 and 1.5 Hz, within the 4 s.
     max_wait_s: float = 4.0
     # a spread beyond 4 x the tolerance is a swing, not noise: the next window starts after frames x period_s,
     # without frames in between (each frame is a full perception)
