@@ -142,52 +142,158 @@ def _prescreen(group, T_bw, profile, screen, cap: float, keep: int):
     return [group[i] for i in sorted(order)]
 
 
-def _screen_group(group, T_bw, profile, screen, world, cap: float, screened_out: list):
-    """Screen a group of variants at once; returns [(clearance, index, variant)] of those that pass (the
-    gripper keeps the margin everywhere), recording the others in ``screened_out``."""
-    sweeps = screen_sweeps(np.array([v.T_world for v in group]), T_bw, profile, SCREEN_STEP,
-                           np.array([getattr(v, "lift_up", profile.lift_up) for v in group]))
-    starts = np.concatenate([[0], np.cumsum([len(sw) for sw, _ in sweeps])])
-    every = np.concatenate([sw for sw, _ in sweeps])
-    tri_all = screen.tighten(every, screen.triples(every, cap))
-    pose_min = tri_all.pose_min(int(starts[-1]))  # (n,) nothing within cap: inf
-    passed = []
-    for i, (var, (poses, ends)) in enumerate(zip(group, sweeps)):
-        tri = tri_all.poses(int(starts[i]), int(starts[i + 1]))
-        pm = pose_min[starts[i]:starts[i + 1]]
-        # the pre-grasp pose alone first (its own failure reason), then the three lines
-        c = cap
-        blocked = False
-        for sl in (slice(0, 1), slice(1, None)):
-            if pm[sl].min() >= cap:  # no part within cap of any obstacle: the clearance is the cap
-                continue
-            a = sl.start
-            ci, near, at = screen.clearance(poses[sl], cap, world.margin,
-                                            triples=tri.poses(a, a + len(poses[sl])))
-            if ci < world.margin:
-                if sl.start == 0:
-                    stage, reason, where = "pregrasp", "goal_in_collision", "pre-grasp pose"
-                else:  # the earliest blocked line names the failure
-                    k = int(np.searchsorted(ends[1:] - 1, at, side="right"))
-                    for j in range(k):
-                        sj = slice(int(ends[j]), int(ends[j + 1]))
-                        cj, nj, _ = screen.clearance(poses[sj], cap, world.margin,
-                                                     triples=tri.poses(sj.start, sj.stop))
-                        if cj < world.margin:
-                            k, near = j, nj
-                            break
-                    stage = ("approach", "lift", "retreat")[min(k, 2)]
-                    reason, where = "in_collision", f"{stage} line"
-                screened_out.append((var.label(), (stage, reason, f"gripper at the {where} hits {near}")))
-                blocked = True
-                break
-            c = min(c, ci)
-        if not blocked:
-            passed.append((c, i, var))
-    return passed
+def _screen_variant(var, poses, ends, tri, pm, cap: float, screen, world, memo: dict | None = None):
+    """Screen one variant: its sweep ``poses`` (n, 4, 4) with the cumulative line ends ``ends`` (4,), its
+    ``tri`` (:class:`~.grasp_screen.Triples`, tightened) and ``pm`` (n,) smallest bound per pose. Returns
+    (clearance, None) when the gripper keeps the margin everywhere, else (clearance, (label, (stage, reason,
+    detail))). ``memo``: exact distances by the triples' ids (shared with :class:`_RankedGroup`)."""
+    c = cap
+    for sl in (slice(0, 1), slice(1, None)):  # the pre-grasp pose alone first (its own failure reason), then the lines
+        if pm[sl].min() >= cap:  # no part within cap of any obstacle: the clearance is the cap
+            continue
+        a = sl.start
+        ci, near, at = screen.clearance(poses[sl], cap, world.margin, triples=tri.poses(a, a + len(poses[sl])),
+                                        memo=memo)
+        if ci < world.margin:
+            if sl.start == 0:
+                stage, reason, where = "pregrasp", "goal_in_collision", "pre-grasp pose"
+            else:  # the earliest blocked line names the failure
+                k = int(np.searchsorted(ends[1:] - 1, at, side="right"))
+                for j in range(k):
+                    sj = slice(int(ends[j]), int(ends[j + 1]))
+                    cj, nj, _ = screen.clearance(poses[sj], cap, world.margin, triples=tri.poses(sj.start, sj.stop),
+                                                 memo=memo)
+                    if cj < world.margin:
+                        k, near = j, nj
+                        break
+                stage = ("approach", "lift", "retreat")[min(k, 2)]
+                reason, where = "in_collision", f"{stage} line"
+            return ci, (var.label(), (stage, reason, f"gripper at the {where} hits {near}"))
+        c = min(c, ci)
+    return c, None
 
 
-def ordered_variants(T_grasp, T_bw, profile: PlannerProfile, screen, world, screened_out: list[tuple[str, tuple]]):
+def _sweeps(group, T_bw, profile, memo: dict | None):
+    """:func:`~.grasp_screen.screen_sweeps` of the variants of ``group``, each computed once per ``memo`` (a pick
+    query's: the same variant objects are screened in its hard and its compliant world)."""
+    if memo is None:
+        memo = {}
+    todo = [v for v in group if id(v) not in memo]
+    if todo:
+        got = screen_sweeps(np.array([v.T_world for v in todo]), T_bw, profile, SCREEN_STEP,
+                            np.array([getattr(v, "lift_up", profile.lift_up) for v in todo]))
+        for v, sw in zip(todo, got):
+            memo[id(v)] = (v, sw)  # the variant kept with it: its id stays its own
+    return [memo[id(v)][1] for v in group]
+
+
+class _RankedGroup:
+    """A group of variants screened lazily, best first.
+
+    The variants that pass the screen (the gripper keeps the margin) come out in the order of their clearance
+    (capped at ``cap``), largest first, ties in the group's order: the order of screening every variant in
+    full and sorting. Each variant's clearance is the smallest exact distance over its (pose, part, obstacle)
+    triples whose tightened bound is below ``cap``; a variant's triples are measured smallest bound first, and
+    the one with the largest clearance so far (an upper bound: the smallest distance measured, else ``cap``) is
+    measured next, so that a variant comes out once its next bound keeps at least its clearance so far (no
+    triple left can lower it) and no other variant can beat it. Variants never reached are screened in full
+    only when their screen records are asked for (:meth:`screened_out`), as :func:`_screen_variant` screens.
+    """
+
+    def __init__(self, group, T_bw, profile, screen, world, cap: float, memo: dict | None = None):
+        self.group, self.screen, self.world, self.cap = group, screen, world, cap
+        self.sweeps = _sweeps(group, T_bw, profile, memo)
+        self.starts = np.concatenate([[0], np.cumsum([len(sw) for sw, _ in self.sweeps])]).astype(np.int64)
+        self.every = np.concatenate([sw for sw, _ in self.sweeps])
+        tri = screen.tighten(self.every, screen.triples(self.every, cap))
+        tri.ids = np.arange(len(tri.lbs))
+        self.tri = tri
+        var_of = np.searchsorted(self.starts, tri.ks, side="right") - 1
+        live = np.nonzero(tri.tight < cap)[0]
+        seq = live[np.lexsort((tri.tight[live], var_of[live]))]  # by variant, then bound (stable)
+        self.seq, self.seq_bound = seq, tri.tight[seq]
+        counts = np.bincount(var_of[seq], minlength=len(group))
+        self.ptr = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
+        self.end = self.ptr + counts
+        self.ub = np.full(len(group), float(cap))
+        self.state = np.zeros(len(group), dtype=np.int8)  # 0 open, 1 passed (came out), 2 blocked
+        self.memo: dict[int, float] = {}
+        self._records: list | None = None
+
+    def _exact(self, i: int) -> float:
+        if i not in self.memo:
+            t = self.tri
+            self.memo[i] = self.screen.exact(self.every[t.ks[i]], int(t.ps[i]), int(t.ms[i]))
+        return self.memo[i]
+
+    def next(self) -> int | None:
+        """The index (in the group) of the next variant that passes, or None when none is left."""
+        margin = self.world.margin
+        while True:
+            u = np.where(self.state == 0, self.ub, -np.inf)
+            v = int(np.argmax(u))
+            if u[v] == -np.inf:
+                return None
+            p = int(self.ptr[v])
+            if p >= self.end[v] or self.seq_bound[p] >= self.ub[v]:
+                self.state[v] = 1
+                return v
+            d = self._exact(int(self.seq[p]))
+            self.ptr[v] = p + 1
+            if d < self.ub[v]:
+                self.ub[v] = d
+                if d < margin:
+                    self.state[v] = 2
+
+    def screened_out(self) -> list:
+        """The screen records (label, (stage, reason, detail)) of the group's blocked variants, in the group's
+        order (every variant that did not come out screened in full)."""
+        if self._records is None:
+            pm = self.tri.pose_min(int(self.starts[-1]))
+            out = []
+            for i, var in enumerate(self.group):
+                if self.state[i] == 1:
+                    continue
+                a, b = int(self.starts[i]), int(self.starts[i + 1])
+                poses, ends = self.sweeps[i]
+                _, rec = _screen_variant(var, poses, ends, self.tri.poses(a, b), pm[a:b], self.cap, self.screen,
+                                         self.world, self.memo)
+                if rec is not None:
+                    out.append(rec)
+            self._records = out
+        return self._records
+
+
+class ScreenLog:
+    """The grasp variants the gripper screen turned away, as (label, (stage, reason, detail)) in screening order.
+    Lazily screened groups (:class:`_RankedGroup`) add theirs when asked (:meth:`entries`, :meth:`any`)."""
+
+    def __init__(self):
+        self._items: list = []
+
+    def append(self, record: tuple) -> None:
+        self._items.append(record)
+
+    def defer(self, group: _RankedGroup) -> None:
+        self._items.append(group)
+
+    def entries(self) -> list[tuple[str, tuple]]:
+        out = []
+        for it in self._items:
+            out.extend(it.screened_out() if isinstance(it, _RankedGroup) else [it])
+        return out
+
+    def any(self) -> bool:
+        """Whether any variant was turned away (screens the deferred groups in full only when needed)."""
+        return any(not isinstance(it, _RankedGroup) for it in self._items) or \
+            any(it.screened_out() for it in self._items)
+
+    def __len__(self) -> int:
+        return len(self.entries())
+
+
+def ordered_variants(T_grasp, T_bw, profile: PlannerProfile, screen, world, screened_out: ScreenLog,
+                     memo: dict | None = None):
     """Yield the grasp variants worth an IK, best first.
 
     Each variant is screened (gripper-only, exact distances) at its pre-grasp pose and along its approach /
@@ -195,18 +301,26 @@ def ordered_variants(T_grasp, T_bw, profile: PlannerProfile, screen, world, scre
     ``screened_out`` as (label, (stage, reason, detail)), like a failed attempt. Untilted variants (the
     given grasp and its rolls): one with ``ROOMY`` more room is yielded at once, tighter ones after the
     roomy ones, the roomiest first. Then the tilts, likewise, or, with ``approach_search``, the cone
-    candidates ranked by clearance up to ``rank_cap`` (at most ``max_candidates`` of them).
+    candidates ranked by clearance up to ``rank_cap`` (at most ``max_candidates`` of them). The screening is
+    lazy (:class:`_RankedGroup`): a variant is screened only as far as its place in the order needs.
+    ``memo``: a dict kept for one pick query (its grasp): the variants and their sweeps, built once for its
+    hard and its compliant world.
     """
+    memo = {} if memo is None else memo
     search = profile.approach_search
-    rolls = grasp_rolls(profile)
-    untilted = grasp_variants(T_grasp, rolls, [], profile.max_jaw_vertical, profile.min_approach_dot)
-    tilted = cone_variants(T_grasp, profile) if search is not None else [
-        v for v in grasp_variants(T_grasp, rolls, list(profile.approach_tilts), profile.max_jaw_vertical,
-                                  profile.min_approach_dot) if v.tilted]
+    if "variants" not in memo:
+        rolls = grasp_rolls(profile)
+        untilted = grasp_variants(T_grasp, rolls, [], profile.max_jaw_vertical, profile.min_approach_dot)
+        tilted = cone_variants(T_grasp, profile) if search is not None else [
+            v for v in grasp_variants(T_grasp, rolls, list(profile.approach_tilts), profile.max_jaw_vertical,
+                                      profile.min_approach_dot) if v.tilted]
+        memo["variants"] = (untilted, tilted)
+    untilted, tilted = memo["variants"]
     if screen is None:
         yield from untilted
         yield from tilted[: search.max_candidates] if search is not None else tilted
         return
+    sweeps = memo.setdefault("sweeps", {})
     for g, group in enumerate((untilted, tilted)):
         if not group:
             continue
@@ -214,19 +328,14 @@ def ordered_variants(T_grasp, T_bw, profile: PlannerProfile, screen, world, scre
         cap = world.eff_margin + (search.rank_cap if ranked else ROOMY)
         if ranked and len(group) > PRESCREEN * search.max_candidates:
             group = _prescreen(group, T_bw, profile, screen, cap, PRESCREEN * search.max_candidates)
-        passed = _screen_group(group, T_bw, profile, screen, world, cap, screened_out)
-        if ranked:
-            for _, _, var in sorted(passed, key=lambda t: (-t[0], t[1]))[: search.max_candidates]:
-                yield var
-            continue
-        tight = []
-        for c, i, var in passed:
-            if c >= cap:
-                yield var
-            else:
-                tight.append((-c, i, var))
-        for _, _, var in sorted(tight, key=lambda t: (t[0], t[1])):
-            yield var
+        lazy = _RankedGroup(group, T_bw, profile, screen, world, cap, sweeps)
+        screened_out.defer(lazy)
+        for _ in range(search.max_candidates if ranked else len(group)):
+            i = lazy.next()
+            if i is None:
+                break
+            yield group[i]
 
 
-__all__ = ["ConeVariant", "GraspVariant", "SCREEN_STEP", "cone_variants", "grasp_rolls", "ordered_variants"]
+__all__ = ["ConeVariant", "GraspVariant", "SCREEN_STEP", "ScreenLog", "cone_variants", "grasp_rolls",
+           "ordered_variants"]

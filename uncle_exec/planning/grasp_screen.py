@@ -86,11 +86,12 @@ def grasp_variants(T_world_grasp: np.ndarray, rolls: list[float], tilts: list[fl
 class Triples:
     """Sparse (pose, part, obstacle) lower bounds of :meth:`GripperScreen.triples`: ``ks``, ``ps``, ``ms`` (T,)
     indices in (pose, part, obstacle) order, ``lbs`` (T,) the bounds [m] (bounding spheres), ``tight`` (T,) the
-    same raised to the parts' covering spheres' bounds (None until :meth:`GripperScreen.tighten`)."""
+    same raised to the parts' covering spheres' bounds (None until :meth:`GripperScreen.tighten`); ``ids`` (T,)
+    optional labels that stay with each triple through :meth:`poses` (the keys of a cache of exact distances)."""
 
     def __init__(self, ks: np.ndarray, ps: np.ndarray, ms: np.ndarray, lbs: np.ndarray,
-                 tight: np.ndarray | None = None):
-        self.ks, self.ps, self.ms, self.lbs, self.tight = ks, ps, ms, lbs, tight
+                 tight: np.ndarray | None = None, ids: np.ndarray | None = None):
+        self.ks, self.ps, self.ms, self.lbs, self.tight, self.ids = ks, ps, ms, lbs, tight, ids
 
     @staticmethod
     def empty() -> Triples:
@@ -101,7 +102,7 @@ class Triples:
         """The triples of poses a … b − 1, renumbered from 0."""
         i, j = np.searchsorted(self.ks, [a, b])
         return Triples(self.ks[i:j] - a, self.ps[i:j], self.ms[i:j], self.lbs[i:j],
-                       None if self.tight is None else self.tight[i:j])
+                       None if self.tight is None else self.tight[i:j], None if self.ids is None else self.ids[i:j])
 
     def pose_min(self, n: int) -> np.ndarray:
         """(n,) the smallest bound of each pose (inf where it has none)."""
@@ -184,8 +185,18 @@ class GripperScreen:
         out[t.ks, t.ps, t.ms] = t.lbs
         return out
 
+    def exact(self, pose: np.ndarray, part: int, m: int) -> float:
+        """Exact distance [m] (coal; negative = penetration) from gripper ``part`` at TCP pose ``pose`` (4, 4) to
+        obstacle ``m`` (its rounding included)."""
+        geom, T_tp = self.parts[part]
+        T = pose @ T_tp
+        ob = self.world.obstacles[m]
+        return self._coal.distance(geom, self._coal.Transform3s(T[:3, :3], T[:3, 3]), ob.shape, ob.transform,
+                                   self.req, self._coal.DistanceResult()) - self.rounding[m]
+
     def clearance(self, poses: np.ndarray, cap: float, stop_below: float = -np.inf,
-                  part_lb: np.ndarray | None = None, triples: Triples | None = None) -> tuple[float, str | None, int]:
+                  part_lb: np.ndarray | None = None, triples: Triples | None = None,
+                  memo: dict[int, float] | None = None) -> tuple[float, str | None, int]:
         """Smallest distance [m] (negative = penetration) of the gripper at TCP poses ``poses`` (n, 4, 4)
         to the obstacles, or ``cap`` when it is at least that; the nearest obstacle's name and the pose
         index (None and −1 at ``cap``). Returns early once below ``stop_below``.
@@ -197,7 +208,8 @@ class GripperScreen:
         (:func:`~.sphere_checker.posed_sphere_bounds`), the triples are measured by that bound, smallest first,
         and one whose bound keeps at least the smallest distance found so far is skipped (it cannot change the
         answer); only when some triple comes below ``stop_below`` is the first of them in the scan's order
-        looked up (among the triples whose bound allows it, measured ones from a cache)."""
+        looked up (among the triples whose bound allows it, measured ones from a cache). ``memo``: exact distances
+        already measured, by the triples' ``ids`` (their positions when they have none); new ones are added."""
         if triples is None:
             if part_lb is None:
                 triples = self.triples(poses, cap)
@@ -209,15 +221,17 @@ class GripperScreen:
             return cap, None, -1
         bnd = (triples.tight if triples.tight is not None else self.tighten(poses, triples).tight)
         measured: dict[int, float] = {}
+        ids = None if memo is None else (triples.ids if triples.ids is not None else np.arange(len(lbs)))
 
         def exact(i: int) -> float:
             if i not in measured:
-                geom, T_tp = self.parts[ps[i]]
-                T = poses[ks[i]] @ T_tp
-                ob = self.world.obstacles[ms[i]]
-                measured[i] = self._coal.distance(geom, self._coal.Transform3s(T[:3, :3], T[:3, 3]), ob.shape,
-                                                  ob.transform, self.req, self._coal.DistanceResult()) \
-                    - self.rounding[ms[i]]
+                if ids is None:
+                    measured[i] = self.exact(poses[ks[i]], int(ps[i]), int(ms[i]))
+                else:
+                    key = int(ids[i])
+                    if key not in memo:
+                        memo[key] = self.exact(poses[ks[i]], int(ps[i]), int(ms[i]))
+                    measured[i] = memo[key]
             return measured[i]
 
         best, arg = cap, -1

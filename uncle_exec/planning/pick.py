@@ -30,7 +30,7 @@ import numpy as np
 from ..geometry import ObstacleSpec, invert_pose
 from ..robot import RobotModel
 from .collision import CheckContext, CheckStats
-from .approach import SCREEN_STEP, grasp_rolls, ordered_variants  # noqa: F401  (grasp_rolls, SCREEN_STEP: API)
+from .approach import SCREEN_STEP, ScreenLog, grasp_rolls, ordered_variants  # noqa: F401  (grasp_rolls, SCREEN_STEP: API)
 from .compliance import PlannedContact, planned_contacts
 from .detach import end_pose, lift_waypoints, neighbour_centres, open_side, waypoint_path
 from .grasp_screen import GripperScreen
@@ -299,12 +299,13 @@ def plan_pick(scene: PlanningScene, target_fruit_id: int, grasp, profile: Planne
     # 1-2. pre-grasp IK and the straight approach / lift / retreat lines, for the grasp and its variants,
     # screened gripper-only first so that blocked variants cost no IK: hard neighbours, then compliant ones
     tried: list[tuple[str, tuple]] = []
-    screened_out: list[tuple[str, tuple]] = []
+    screened_out = ScreenLog()
+    variant_memo: dict = {}  # the grasp's variants and their sweeps: the same in the hard and the compliant world
     centres = neighbour_centres(scene.obstacles, target_fruit_id) if profile.lift_side > 0.0 else np.zeros((0, 3))
     q_pre, used, seed_pool = None, 0, []
     for used, (w, _) in enumerate(worlds):
         got = _search_grasp_side(robot, w, T_grasp, T_bw, q_start, profile, ctxs, held, stats, timings,
-                                 tried, screened_out, c_start, target_fruit_id,
+                                 tried, screened_out, c_start, target_fruit_id, variant_memo,
                                  measure=measure[0][0] if used else None, seed_pool=seed_pool, centres=centres)
         if isinstance(got, PlanFailure):
             return fail(got.stage, got.reason, got.detail)
@@ -313,11 +314,12 @@ def plan_pick(scene: PlanningScene, target_fruit_id: int, grasp, profile: Planne
             break
     if q_pre is None:
         # report the attempt that got furthest (pregrasp < approach < lift < retreat), and how the others ended
-        every = tried + screened_out
+        screened = screened_out.entries()
+        every = tried + screened
         depth = {"pregrasp": 0, "approach": 1, "lift": 2, "retreat": 3}
         label, (stage, reason, detail) = max(every, key=lambda rt: depth.get(rt[1][0], -1))
         others = sorted({f"{st}:{rs}" for _, (st, rs, _) in every})
-        extra = f", {len(screened_out)} of them by the gripper screen" if screened_out else ""
+        extra = f", {len(screened)} of them by the gripper screen" if screened else ""
         return fail(stage, reason, f"{detail} ({label}; {len(every)} grasp variants failed: {', '.join(others)}{extra})")
 
     # 3. transit to the pre-grasp: hard neighbours first, compliant ones if that fails
@@ -373,7 +375,7 @@ def _over_budget(contacts, profile: PlannerProfile) -> str:
 
 
 def _search_grasp_side(robot, world, T_grasp, T_bw, q_start, profile, ctxs, held, stats, timings, tried,
-                       screened_out, c_start, target_fruit_id, measure, seed_pool: list, centres=()):
+                       screened_out, c_start, target_fruit_id, variant_memo, measure, seed_pool: list, centres=()):
     """Try the grasp variants in ``world`` (best first); (q_pre, segments, T_world_grasp), None when none
     fits, or a :class:`PlanFailure` when the budget ran out. In a softened world, ``measure`` is the world of
     the hard models (same fingers): each fitting variant's contact is measured on it and must keep the
@@ -386,7 +388,7 @@ def _search_grasp_side(robot, world, T_grasp, T_bw, q_start, profile, ctxs, held
             screen = world.memo[("screen", held)] = GripperScreen(world, ignore=held)
     n_before = len(tried)
     out_of_reach: set[tuple] = set()
-    variants = ordered_variants(T_grasp, T_bw, profile, screen, world, screened_out)
+    variants = ordered_variants(T_grasp, T_bw, profile, screen, world, screened_out, variant_memo)
     while True:
         var = next(variants, None)  # the screening and ranking of the variants, timed as "screening"
         _spent(timings, "screening", t0)
@@ -400,7 +402,7 @@ def _search_grasp_side(robot, world, T_grasp, T_bw, q_start, profile, ctxs, held
         if axis in out_of_reach:
             t0 = _clocks()
             continue
-        if var.tilted and mine and not screened_out and not any(g[1] in COLLISION_REASONS for _, g in mine):
+        if var.tilted and mine and not any(g[1] in COLLISION_REASONS for _, g in mine) and not screened_out.any():
             break  # tilts are for tight spots: an out-of-reach or joint-limited grasp stays one when tilted
         poses = {k: T_bw @ v for k, v in grasp_poses(var.T_world, profile, getattr(var, "lift_up", None)).items()}
         side = open_side(var.T_world, centres) if profile.lift_side > 0.0 else 0.0
