@@ -17,6 +17,7 @@ The pre-grasp standoff and the detach pull follow each variant's own approach ax
 
 from __future__ import annotations
 
+import heapq
 from dataclasses import dataclass
 
 import numpy as np
@@ -72,6 +73,11 @@ def cone_variants(T_world_grasp: np.ndarray, profile: PlannerProfile) -> list[Co
     is the given one projected onto the plane normal to the new approach, then turned by every roll of
     the search's ``rolls``; variants with |x · z_world| > ``max_jaw_vertical`` are dropped.
     """
+    return list(_cone_candidates(T_world_grasp, profile))
+
+
+def _cone_candidates(T_world_grasp: np.ndarray, profile: PlannerProfile):
+    """:func:`cone_variants` as a :class:`_ConeList` (each variant built on first use), or [] when there are none."""
     s = profile.approach_search
     if s is None:
         return []
@@ -116,8 +122,34 @@ def cone_variants(T_world_grasp: np.ndarray, profile: PlannerProfile) -> list[Co
     T[:, :3, 0], T[:, :3, 1], T[:, :3, 2] = XR[ii, rr], YR[ii, rr], A[ii]
     T[:, :3, 3] = C[ii, kk]
     T[:, 3, 3] = 1.0
-    return [ConeVariant(dirs[i][0], dirs[i][1], float(rolls[r]), float(s.depths[k]), T[n], float(up))
-            for n, (i, r, k, up) in enumerate(keep)]
+    return _ConeList([(dirs[i][0], dirs[i][1], float(rolls[r]), float(s.depths[k]), float(up)) for i, r, k, up in keep],
+                     T)
+
+
+class _ConeList:
+    """The candidates of :func:`cone_variants` in their order: ``meta`` (polar, azimuth, roll, depth, lift up) per
+    candidate and their TCP poses ``T`` (N, 4, 4); each :class:`ConeVariant` is built on first use (the search
+    screens a few dozen of some hundreds)."""
+
+    def __init__(self, meta: list[tuple], T: np.ndarray):
+        self.meta, self.T = meta, T
+        self.lift_up = np.array([m[4] for m in meta], dtype=float)
+        self._got: dict[int, ConeVariant] = {}
+
+    def __len__(self) -> int:
+        return len(self.meta)
+
+    def __getitem__(self, n):
+        if isinstance(n, slice):
+            return [self[i] for i in range(*n.indices(len(self)))]
+        v = self._got.get(n)
+        if v is None:
+            polar, azimuth, roll, depth, up = self.meta[n]
+            v = self._got[n] = ConeVariant(polar, azimuth, roll, depth, self.T[n], up)
+        return v
+
+    def __iter__(self):
+        return (self[i] for i in range(len(self)))
 
 
 PRESCREEN = 5
@@ -129,13 +161,14 @@ def _prescreen(group, T_bw, profile, screen, cap: float, keep: int):
     """The ``keep`` variants of ``group`` whose gripper parts keep the largest lower-bound distance to the
     obstacles at the pre-grasp pose, halfway along the approach, the grasp and the end of the lift (base
     frame, all variants at once; ties keep the order)."""
-    T = np.array([v.T_world for v in group])
+    T = group.T if isinstance(group, _ConeList) else np.array([v.T_world for v in group])
     a = T[:, :3, 2]
     key = np.repeat(T[:, None], 4, axis=1)
     key[:, 0, :3, 3] -= profile.standoff * a
     key[:, 1, :3, 3] -= 0.5 * profile.standoff * a
     key[:, 3, :3, 3] -= profile.lift_back * a
-    key[:, 3, 2, 3] += np.array([getattr(v, "lift_up", profile.lift_up) for v in group])
+    key[:, 3, 2, 3] += group.lift_up if isinstance(group, _ConeList) else \
+        np.array([getattr(v, "lift_up", profile.lift_up) for v in group])
     key = T_bw @ key.reshape(-1, 4, 4)
     lb = screen.triples(key, cap).pose_min(len(key)).reshape(len(group), -1).min(axis=1)
     order = np.argsort(-np.minimum(lb, cap), kind="stable")[:keep]
@@ -219,6 +252,7 @@ class _RankedGroup:
         self.state = np.zeros(len(group), dtype=np.int8)  # 0 open, 1 passed (came out), 2 blocked
         self.memo: dict[int, float] = {}
         self._records: list | None = None
+        self._heap = [(-float(cap), i) for i in range(len(group))]  # (−clearance so far, index) of the open ones
 
     def _exact(self, i: int) -> float:
         if i not in self.memo:
@@ -229,21 +263,22 @@ class _RankedGroup:
     def next(self) -> int | None:
         """The index (in the group) of the next variant that passes, or None when none is left."""
         margin = self.world.margin
-        while True:
-            u = np.where(self.state == 0, self.ub, -np.inf)
-            v = int(np.argmax(u))
-            if u[v] == -np.inf:
-                return None
+        heap = self._heap
+        while heap:
+            neg, v = heapq.heappop(heap)  # the open variant with the largest clearance so far, first in the group on ties
             p = int(self.ptr[v])
-            if p >= self.end[v] or self.seq_bound[p] >= self.ub[v]:
+            if p >= self.end[v] or self.seq_bound[p] >= -neg:
                 self.state[v] = 1
                 return v
             d = self._exact(int(self.seq[p]))
             self.ptr[v] = p + 1
-            if d < self.ub[v]:
+            if d < -neg:
                 self.ub[v] = d
                 if d < margin:
                     self.state[v] = 2
+                    continue
+            heapq.heappush(heap, (-float(self.ub[v]), v))
+        return None
 
     def screened_out(self) -> list:
         """The screen records (label, (stage, reason, detail)) of the group's blocked variants, in the group's
@@ -311,7 +346,7 @@ def ordered_variants(T_grasp, T_bw, profile: PlannerProfile, screen, world, scre
     if "variants" not in memo:
         rolls = grasp_rolls(profile)
         untilted = grasp_variants(T_grasp, rolls, [], profile.max_jaw_vertical, profile.min_approach_dot)
-        tilted = cone_variants(T_grasp, profile) if search is not None else [
+        tilted = _cone_candidates(T_grasp, profile) if search is not None else [
             v for v in grasp_variants(T_grasp, rolls, list(profile.approach_tilts), profile.max_jaw_vertical,
                                       profile.min_approach_dot) if v.tilted]
         memo["variants"] = (untilted, tilted)

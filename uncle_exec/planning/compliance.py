@@ -150,6 +150,9 @@ def planned_contacts(world, segments: dict[str, np.ndarray], contexts: dict, sti
     prims = np.array([g for g in range(len(geo.names)) if geo.joint[g] > 0], dtype=int)
     cover = geo.all_spheres
     own = [np.nonzero(cover.geom == g)[0] for g in prims]  # each primitive's covering spheres
+    own_n = np.array([len(o) for o in own], dtype=np.int64)
+    own_at = np.concatenate([[0], np.cumsum(own_n)[:-1]]).astype(np.int64)  # where each primitive's run starts
+    own_flat = np.concatenate(own).astype(np.int64) if len(own) else np.zeros(0, dtype=np.int64)
     for name, path in segments.items():
         ctx = contexts[name]
         ignored = set(ctx.ignore_all_links)
@@ -172,9 +175,10 @@ def planned_contacts(world, segments: dict[str, np.ndarray], contexts: dict, sti
                 near[:, geo.is_finger[prims]] = False
             kk, gi = np.nonzero(near.T)[::-1]  # pairs in (primitive, state) order
             if len(kk):
-                sizes = np.array([len(own[i]) for i in gi])
-                if sizes.min() > 0:
-                    sph = np.concatenate([own[i] for i in gi])
+                sizes = own_n[gi]
+                if sizes.min() > 0:  # every pair's run of covering spheres, concatenated in pair order
+                    at = np.cumsum(sizes) - sizes
+                    sph = own_flat[np.repeat(own_at[gi], sizes) + np.arange(int(sizes.sum())) - np.repeat(at, sizes)]
                     pts = Cs[np.repeat(kk, sizes), sph]
                     v = world.obs_set.pair_bounds(pts, np.full(len(pts), m)) - cover.radius[sph]
                     lb = np.minimum.reduceat(v, np.concatenate([[0], np.cumsum(sizes)[:-1]]))

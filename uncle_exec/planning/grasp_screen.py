@@ -107,8 +107,48 @@ class Triples:
     def pose_min(self, n: int) -> np.ndarray:
         """(n,) the smallest bound of each pose (inf where it has none)."""
         out = np.full(n, np.inf)
-        np.minimum.at(out, self.ks, self.lbs)
+        if len(self.ks):  # ks ascending: one run per pose
+            first = np.concatenate([[0], np.nonzero(np.diff(self.ks))[0] + 1])
+            out[self.ks[first]] = np.minimum.reduceat(self.lbs, first)
         return out
+
+
+def _gripper_parts(world: CollisionWorld) -> tuple:
+    """The robot side of a :class:`GripperScreen`: the parts on joint 6 (geometry, T_tcp_part (4, 4)), their
+    covering spheres in the TCP frame (centres (S, 3), radii (S,), part of each (S,)), each part's run of them
+    (first, count (P,)) and one bounding sphere per part (centres (P, 3), radii (P,)), with contiguous copies for
+    the compiled bounds. They depend on the robot and the finger opening only: kept with the robot geometry of
+    that opening (``world.geo``), keyed on the TCP placement."""
+    geo = world.geo
+    key = ("gripper_parts", np.asarray(world.tcp_in_j6, dtype=float).tobytes())
+    hit = geo.__dict__.get(key)
+    if hit is not None:
+        return hit
+    robot: RobotModel = world.robot
+    T_tcp_j6 = np.linalg.inv(world.tcp_in_j6)
+    parts = []  # (geometry, T_tcp_part (4, 4))
+    sph_c, sph_r, sph_part = [], [], []
+    for gi, go in enumerate(robot.geom_model.geometryObjects):
+        if int(go.parentJoint) != 6:
+            continue
+        sel = geo.all_spheres.geom == gi
+        sph_c.append(geo.all_spheres.centre[sel] @ T_tcp_j6[:3, :3].T + T_tcp_j6[:3, 3])
+        sph_r.append(geo.all_spheres.radius[sel])
+        sph_part.append(np.full(int(sel.sum()), len(parts)))
+        parts.append((go.geometry, T_tcp_j6 @ geo.placements[gi]))
+    sph_c, sph_r, sph_part = np.concatenate(sph_c), np.concatenate(sph_r), np.concatenate(sph_part)
+    # each part's run of covering spheres (they come grouped by part), for the compiled per-triple bounds
+    first = np.ascontiguousarray(np.searchsorted(sph_part, np.arange(len(parts))), dtype=np.int64)
+    count = np.ascontiguousarray(np.bincount(sph_part, minlength=len(parts)), dtype=np.int64)
+    # one bounding sphere per part (TCP frame) from its covering spheres
+    part_c = np.array([sph_c[sph_part == k].mean(axis=0) for k in range(len(parts))])
+    part_r = np.array([(np.linalg.norm(sph_c[sph_part == k] - part_c[k], axis=1) + sph_r[sph_part == k]).max()
+                       for k in range(len(parts))])
+    out = (parts, sph_c, sph_r, sph_part, first, count, np.ascontiguousarray(sph_c, dtype=float),
+           np.ascontiguousarray(sph_r, dtype=float), part_c, part_r, np.ascontiguousarray(part_c, dtype=float),
+           np.ascontiguousarray(part_r, dtype=float))
+    geo.__dict__[key] = out
+    return out
 
 
 class GripperScreen:
@@ -122,33 +162,10 @@ class GripperScreen:
     def __init__(self, world: CollisionWorld, ignore: tuple[str, ...] = ()):
         import coal
 
-        robot: RobotModel = world.robot
-        geo = world.geo
-        T_tcp_j6 = np.linalg.inv(world.tcp_in_j6)
         self._coal = coal
         self.world = world
-        self.parts = []  # (geometry, T_tcp_part (4, 4))
-        sph_c, sph_r, sph_part = [], [], []
-        for gi, go in enumerate(robot.geom_model.geometryObjects):
-            if int(go.parentJoint) != 6:
-                continue
-            sel = geo.all_spheres.geom == gi
-            sph_c.append(geo.all_spheres.centre[sel] @ T_tcp_j6[:3, :3].T + T_tcp_j6[:3, 3])
-            sph_r.append(geo.all_spheres.radius[sel])
-            sph_part.append(np.full(int(sel.sum()), len(self.parts)))
-            self.parts.append((go.geometry, T_tcp_j6 @ geo.placements[gi]))
-        self.sph_c, self.sph_r, self.sph_part = np.concatenate(sph_c), np.concatenate(sph_r), np.concatenate(sph_part)
-        # each part's run of covering spheres (they come grouped by part), for the compiled per-triple bounds
-        self._sph_first = np.ascontiguousarray(np.searchsorted(self.sph_part, np.arange(len(self.parts))), dtype=np.int64)
-        self._sph_count = np.ascontiguousarray(np.bincount(self.sph_part, minlength=len(self.parts)), dtype=np.int64)
-        self._sph_c = np.ascontiguousarray(self.sph_c, dtype=float)
-        self._sph_r = np.ascontiguousarray(self.sph_r, dtype=float)
-        # one bounding sphere per part (TCP frame) from its covering spheres
-        self.part_c = np.array([self.sph_c[self.sph_part == k].mean(axis=0) for k in range(len(self.parts))])
-        self.part_r = np.array([(np.linalg.norm(self.sph_c[self.sph_part == k] - self.part_c[k], axis=1)
-                                 + self.sph_r[self.sph_part == k]).max() for k in range(len(self.parts))])
-        self._part_c = np.ascontiguousarray(self.part_c, dtype=float)
-        self._part_r = np.ascontiguousarray(self.part_r, dtype=float)
+        (self.parts, self.sph_c, self.sph_r, self.sph_part, self._sph_first, self._sph_count, self._sph_c, self._sph_r,
+         self.part_c, self.part_r, self._part_c, self._part_r) = _gripper_parts(world)
         self.active = np.array([o.spec.name not in ignore for o in world.obstacles], dtype=bool)
         self.rounding = np.array([rounding_radius(o.spec) for o in world.obstacles])
         self.req = coal.DistanceRequest()
