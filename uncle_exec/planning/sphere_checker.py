@@ -152,6 +152,8 @@ def posed_part_triples(poses, part_c, part_r, cols, cap, code, R, t, centre, siz
             for i in range(cols.shape[0]):
                 if not near[i]:
                     continue
+                # the same sphere, box and bound tests as _obstacle_clearance's, written out: as a shared helper
+                # (numba-inlined, or called) this loop measured 2 to 7 times slower (510 screen poses, dense_cluster)
                 m = cols[i]
                 lim = radius[m] + rp + cap
                 dx, dy, dz = x - centre[m, 0], y - centre[m, 1], z - centre[m, 2]
