@@ -320,8 +320,8 @@ class ScreenLog:
 
     def any(self) -> bool:
         """Whether any variant was turned away (screens the deferred groups in full only when needed)."""
-        return any(not isinstance(it, _RankedGroup) for it in self._items) or \
-            any(it.screened_out() for it in self._items)
+        return any(not isinstance(it, _RankedGroup) or bool((it.state == 2).any()) for it in self._items) or \
+            any(it.screened_out() for it in self._items)  # (a variant found blocked already is one)
 
     def __len__(self) -> int:
         return len(self.entries())

@@ -153,6 +153,8 @@ def planned_contacts(world, segments: dict[str, np.ndarray], contexts: dict, sti
     own_n = np.array([len(o) for o in own], dtype=np.int64)
     own_at = np.concatenate([[0], np.cumsum(own_n)[:-1]]).astype(np.int64)  # where each primitive's run starts
     own_flat = np.concatenate(own).astype(np.int64) if len(own) else np.zeros(0, dtype=np.int64)
+    shapes = world.robot.geom_model.geometryObjects
+    prim_shape = {int(g): shapes[int(g)].geometry for g in prims}
     for name, path in segments.items():
         ctx = contexts[name]
         ignored = set(ctx.ignore_all_links)
@@ -186,8 +188,7 @@ def planned_contacts(world, segments: dict[str, np.ndarray], contexts: dict, sti
             for k, i in zip(kk.tolist(), gi.tolist()):
                 g = int(prims[i])
                 T = frames[k, geo.joint[g]] @ geo.placements[g]
-                d = coal.distance(world.robot.geom_model.geometryObjects[g].geometry,
-                                  coal.Transform3s(T[:3, :3], T[:3, 3]), ob.shape, ob.transform, req,
+                d = coal.distance(prim_shape[g], coal.Transform3s(T[:3, :3], T[:3, 3]), ob.shape, ob.transform, req,
                                   coal.DistanceResult()) - r_round
                 if -d > worst:
                     worst, link = -d, geo.names[g]
