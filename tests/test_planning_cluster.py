@@ -150,7 +150,7 @@ def test_gripper_screen_answers_as_the_plain_scan(robot):
     T_wb = make_pose((0.0, 0.0, 0.75))
     rng = np.random.default_rng(5)
     centre = np.array([0.45, 0.0, 0.95])
-    specs = [fruit_obstacles_from_cloud(transform_points(make_pose(centre + off), sample_shape(rng).surface_points(
+    specs = [fruit_obstacles_from_cloud(transform_points(make_pose(centre + 1.3 * np.array(off)), sample_shape(rng).surface_points(
         300, rng)), k + 1, "hull", 0.002) for k, off in enumerate([(0.0, 0.04, 0.0), (0.0, -0.045, -0.01),
                                                                     (0.03, 0.0, -0.04), (-0.02, 0.03, 0.03)])]
     specs.append(ObstacleSpec("post", "static", "box", np.array([0.01, 0.01, 0.2]), make_pose(centre + [0.0, 0.07, 0.0])))
@@ -176,6 +176,54 @@ def test_gripper_screen_answers_as_the_plain_scan(robot):
                 assert got == _plain_scan(screen, poses, cap, stop)[0]
                 checked += got[0] < stop
     assert checked >= 3  # the early stop was exercised
+
+
+def test_lazy_ranking_gives_the_full_screens_order_and_records(robot):
+    """The lazily screened group (best first, branch and bound on the exact distances) yields the passing
+    variants in the order of screening every variant in full and sorting by clearance (ties in the group's order),
+    and its screen records, asked for after any number of yields, are those of the full screen."""
+    from uncle_exec.planning.approach import SCREEN_STEP, _RankedGroup, _screen_variant, cone_variants, grasp_rolls
+    from uncle_exec.planning.grasp_screen import ROOMY, screen_sweeps
+
+    T_wb = make_pose((0.0, 0.0, 0.75))
+    rng = np.random.default_rng(5)
+    centre = np.array([0.45, 0.0, 0.95])
+    # four neighbours 64-80 mm from the target's centre: close enough to block some variants, not all
+    offsets = [(0.0, 0.064, 0.0), (0.0, -0.072, -0.016), (0.048, 0.0, -0.064), (-0.032, 0.048, 0.048)]
+    specs = [fruit_obstacles_from_cloud(transform_points(make_pose(centre + off), sample_shape(rng).surface_points(
+        300, rng)), k + 1, "hull", 0.002) for k, off in enumerate(offsets)]
+    specs.append(ObstacleSpec("post", "static", "box", np.array([0.01, 0.01, 0.2]), make_pose(centre + [0.0, 0.07, 0.0])))
+    prof = load_profile("fruit_aware")
+    world = CollisionWorld(robot, specs, T_wb, prof.margin, prof.motion_resolution, finger_width=0.04)
+    screen, T_bw = GripperScreen(world), invert_pose(T_wb)
+    g = centroid_grasp(centre, T_wb, 0.03).pose
+    groups = [(grasp_variants(g, grasp_rolls(prof), [], prof.max_jaw_vertical, prof.min_approach_dot), ROOMY),
+              (cone_variants(g, prof)[::7], prof.approach_search.rank_cap)]
+    seen_blocked = seen_passed = 0
+    for group, extra in groups:
+        cap = world.eff_margin + extra
+        sweeps = screen_sweeps(np.array([v.T_world for v in group]), T_bw, prof, SCREEN_STEP,
+                               np.array([getattr(v, "lift_up", prof.lift_up) for v in group]))
+        starts = np.concatenate([[0], np.cumsum([len(sw) for sw, _ in sweeps])])
+        every = np.concatenate([sw for sw, _ in sweeps])
+        tri = screen.tighten(every, screen.triples(every, cap))
+        pm = tri.pose_min(len(every))
+        full = [_screen_variant(v, sw, ends, tri.poses(starts[i], starts[i + 1]), pm[starts[i]:starts[i + 1]], cap,
+                                screen, world) for i, (v, (sw, ends)) in enumerate(zip(group, sweeps))]
+        order = [i for _, i in sorted((-c, i) for i, (c, rec) in enumerate(full) if rec is None)]
+        records = [rec for _, rec in full if rec is not None]
+        seen_blocked, seen_passed = seen_blocked + len(records), seen_passed + len(order)
+        for stop in (0, 1, len(group)):
+            lazy = _RankedGroup(group, T_bw, prof, screen, world, cap)
+            got = []
+            while len(got) < stop:
+                i = lazy.next()
+                if i is None:
+                    break
+                got.append(i)
+            assert got == order[:stop]
+            assert lazy.screened_out() == records
+    assert seen_blocked > 0 and seen_passed > 1  # both kinds, and an order to keep
 
 
 # ---------------------------------------------------------------- clustered scenes, planned and re-checked
