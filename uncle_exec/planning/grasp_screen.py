@@ -86,11 +86,12 @@ def grasp_variants(T_world_grasp: np.ndarray, rolls: list[float], tilts: list[fl
 class Triples:
     """Sparse (pose, part, obstacle) lower bounds of :meth:`GripperScreen.triples`: ``ks``, ``ps``, ``ms`` (T,)
     indices in (pose, part, obstacle) order, ``lbs`` (T,) the bounds [m] (bounding spheres), ``tight`` (T,) the
-    same raised to the parts' covering spheres' bounds (None until :meth:`GripperScreen.tighten`)."""
+    same raised to the parts' covering spheres' bounds (None until :meth:`GripperScreen.tighten`); ``ids`` (T,)
+    optional labels that stay with each triple through :meth:`poses` (the keys of a cache of exact distances)."""
 
     def __init__(self, ks: np.ndarray, ps: np.ndarray, ms: np.ndarray, lbs: np.ndarray,
-                 tight: np.ndarray | None = None):
-        self.ks, self.ps, self.ms, self.lbs, self.tight = ks, ps, ms, lbs, tight
+                 tight: np.ndarray | None = None, ids: np.ndarray | None = None):
+        self.ks, self.ps, self.ms, self.lbs, self.tight, self.ids = ks, ps, ms, lbs, tight, ids
 
     @staticmethod
     def empty() -> Triples:
@@ -101,13 +102,53 @@ class Triples:
         """The triples of poses a … b − 1, renumbered from 0."""
         i, j = np.searchsorted(self.ks, [a, b])
         return Triples(self.ks[i:j] - a, self.ps[i:j], self.ms[i:j], self.lbs[i:j],
-                       None if self.tight is None else self.tight[i:j])
+                       None if self.tight is None else self.tight[i:j], None if self.ids is None else self.ids[i:j])
 
     def pose_min(self, n: int) -> np.ndarray:
         """(n,) the smallest bound of each pose (inf where it has none)."""
         out = np.full(n, np.inf)
-        np.minimum.at(out, self.ks, self.lbs)
+        if len(self.ks):  # ks ascending: one run per pose
+            first = np.concatenate([[0], np.nonzero(np.diff(self.ks))[0] + 1])
+            out[self.ks[first]] = np.minimum.reduceat(self.lbs, first)
         return out
+
+
+def _gripper_parts(world: CollisionWorld) -> tuple:
+    """The robot side of a :class:`GripperScreen`: the parts on joint 6 (geometry, T_tcp_part (4, 4)), their
+    covering spheres in the TCP frame (centres (S, 3), radii (S,), part of each (S,)), each part's run of them
+    (first, count (P,)) and one bounding sphere per part (centres (P, 3), radii (P,)), with contiguous copies for
+    the compiled bounds. They depend on the robot and the finger opening only: kept with the robot geometry of
+    that opening (``world.geo``), keyed on the TCP placement."""
+    geo = world.geo
+    key = ("gripper_parts", np.asarray(world.tcp_in_j6, dtype=float).tobytes())
+    hit = geo.__dict__.get(key)
+    if hit is not None:
+        return hit
+    robot: RobotModel = world.robot
+    T_tcp_j6 = np.linalg.inv(world.tcp_in_j6)
+    parts = []  # (geometry, T_tcp_part (4, 4))
+    sph_c, sph_r, sph_part = [], [], []
+    for gi, go in enumerate(robot.geom_model.geometryObjects):
+        if int(go.parentJoint) != 6:
+            continue
+        sel = geo.all_spheres.geom == gi
+        sph_c.append(geo.all_spheres.centre[sel] @ T_tcp_j6[:3, :3].T + T_tcp_j6[:3, 3])
+        sph_r.append(geo.all_spheres.radius[sel])
+        sph_part.append(np.full(int(sel.sum()), len(parts)))
+        parts.append((go.geometry, T_tcp_j6 @ geo.placements[gi]))
+    sph_c, sph_r, sph_part = np.concatenate(sph_c), np.concatenate(sph_r), np.concatenate(sph_part)
+    # each part's run of covering spheres (they come grouped by part), for the compiled per-triple bounds
+    first = np.ascontiguousarray(np.searchsorted(sph_part, np.arange(len(parts))), dtype=np.int64)
+    count = np.ascontiguousarray(np.bincount(sph_part, minlength=len(parts)), dtype=np.int64)
+    # one bounding sphere per part (TCP frame) from its covering spheres
+    part_c = np.array([sph_c[sph_part == k].mean(axis=0) for k in range(len(parts))])
+    part_r = np.array([(np.linalg.norm(sph_c[sph_part == k] - part_c[k], axis=1) + sph_r[sph_part == k]).max()
+                       for k in range(len(parts))])
+    out = (parts, sph_c, sph_r, sph_part, first, count, np.ascontiguousarray(sph_c, dtype=float),
+           np.ascontiguousarray(sph_r, dtype=float), part_c, part_r, np.ascontiguousarray(part_c, dtype=float),
+           np.ascontiguousarray(part_r, dtype=float))
+    geo.__dict__[key] = out
+    return out
 
 
 class GripperScreen:
@@ -121,33 +162,10 @@ class GripperScreen:
     def __init__(self, world: CollisionWorld, ignore: tuple[str, ...] = ()):
         import coal
 
-        robot: RobotModel = world.robot
-        geo = world.geo
-        T_tcp_j6 = np.linalg.inv(world.tcp_in_j6)
         self._coal = coal
         self.world = world
-        self.parts = []  # (geometry, T_tcp_part (4, 4))
-        sph_c, sph_r, sph_part = [], [], []
-        for gi, go in enumerate(robot.geom_model.geometryObjects):
-            if int(go.parentJoint) != 6:
-                continue
-            sel = geo.all_spheres.geom == gi
-            sph_c.append(geo.all_spheres.centre[sel] @ T_tcp_j6[:3, :3].T + T_tcp_j6[:3, 3])
-            sph_r.append(geo.all_spheres.radius[sel])
-            sph_part.append(np.full(int(sel.sum()), len(self.parts)))
-            self.parts.append((go.geometry, T_tcp_j6 @ geo.placements[gi]))
-        self.sph_c, self.sph_r, self.sph_part = np.concatenate(sph_c), np.concatenate(sph_r), np.concatenate(sph_part)
-        # each part's run of covering spheres (they come grouped by part), for the compiled per-triple bounds
-        self._sph_first = np.ascontiguousarray(np.searchsorted(self.sph_part, np.arange(len(self.parts))), dtype=np.int64)
-        self._sph_count = np.ascontiguousarray(np.bincount(self.sph_part, minlength=len(self.parts)), dtype=np.int64)
-        self._sph_c = np.ascontiguousarray(self.sph_c, dtype=float)
-        self._sph_r = np.ascontiguousarray(self.sph_r, dtype=float)
-        # one bounding sphere per part (TCP frame) from its covering spheres
-        self.part_c = np.array([self.sph_c[self.sph_part == k].mean(axis=0) for k in range(len(self.parts))])
-        self.part_r = np.array([(np.linalg.norm(self.sph_c[self.sph_part == k] - self.part_c[k], axis=1)
-                                 + self.sph_r[self.sph_part == k]).max() for k in range(len(self.parts))])
-        self._part_c = np.ascontiguousarray(self.part_c, dtype=float)
-        self._part_r = np.ascontiguousarray(self.part_r, dtype=float)
+        (self.parts, self.sph_c, self.sph_r, self.sph_part, self._sph_first, self._sph_count, self._sph_c, self._sph_r,
+         self.part_c, self.part_r, self._part_c, self._part_r) = _gripper_parts(world)
         self.active = np.array([o.spec.name not in ignore for o in world.obstacles], dtype=bool)
         self.rounding = np.array([rounding_radius(o.spec) for o in world.obstacles])
         self.req = coal.DistanceRequest()
@@ -184,8 +202,18 @@ class GripperScreen:
         out[t.ks, t.ps, t.ms] = t.lbs
         return out
 
+    def exact(self, pose: np.ndarray, part: int, m: int) -> float:
+        """Exact distance [m] (coal; negative = penetration) from gripper ``part`` at TCP pose ``pose`` (4, 4) to
+        obstacle ``m`` (its rounding included)."""
+        geom, T_tp = self.parts[part]
+        T = pose @ T_tp
+        ob = self.world.obstacles[m]
+        return self._coal.distance(geom, self._coal.Transform3s(T[:3, :3], T[:3, 3]), ob.shape, ob.transform,
+                                   self.req, self._coal.DistanceResult()) - self.rounding[m]
+
     def clearance(self, poses: np.ndarray, cap: float, stop_below: float = -np.inf,
-                  part_lb: np.ndarray | None = None, triples: Triples | None = None) -> tuple[float, str | None, int]:
+                  part_lb: np.ndarray | None = None, triples: Triples | None = None,
+                  memo: dict[int, float] | None = None) -> tuple[float, str | None, int]:
         """Smallest distance [m] (negative = penetration) of the gripper at TCP poses ``poses`` (n, 4, 4)
         to the obstacles, or ``cap`` when it is at least that; the nearest obstacle's name and the pose
         index (None and −1 at ``cap``). Returns early once below ``stop_below``.
@@ -197,7 +225,8 @@ class GripperScreen:
         (:func:`~.sphere_checker.posed_sphere_bounds`), the triples are measured by that bound, smallest first,
         and one whose bound keeps at least the smallest distance found so far is skipped (it cannot change the
         answer); only when some triple comes below ``stop_below`` is the first of them in the scan's order
-        looked up (among the triples whose bound allows it, measured ones from a cache)."""
+        looked up (among the triples whose bound allows it, measured ones from a cache). ``memo``: exact distances
+        already measured, by the triples' ``ids`` (their positions when they have none); new ones are added."""
         if triples is None:
             if part_lb is None:
                 triples = self.triples(poses, cap)
@@ -209,15 +238,17 @@ class GripperScreen:
             return cap, None, -1
         bnd = (triples.tight if triples.tight is not None else self.tighten(poses, triples).tight)
         measured: dict[int, float] = {}
+        ids = None if memo is None else (triples.ids if triples.ids is not None else np.arange(len(lbs)))
 
         def exact(i: int) -> float:
             if i not in measured:
-                geom, T_tp = self.parts[ps[i]]
-                T = poses[ks[i]] @ T_tp
-                ob = self.world.obstacles[ms[i]]
-                measured[i] = self._coal.distance(geom, self._coal.Transform3s(T[:3, :3], T[:3, 3]), ob.shape,
-                                                  ob.transform, self.req, self._coal.DistanceResult()) \
-                    - self.rounding[ms[i]]
+                if ids is None:
+                    measured[i] = self.exact(poses[ks[i]], int(ps[i]), int(ms[i]))
+                else:
+                    key = int(ids[i])
+                    if key not in memo:
+                        memo[key] = self.exact(poses[ks[i]], int(ps[i]), int(ms[i]))
+                    measured[i] = memo[key]
             return measured[i]
 
         best, arg = cap, -1
