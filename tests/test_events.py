@@ -59,3 +59,28 @@ def test_jaws_closed_on_a_neighbour_squeeze_it_and_count_as_mis_capture():
         assert ("obstacle_hit", 0) in kinds
     finally:
         w.close()
+
+
+def test_a_fruit_between_open_jaws_is_stuck_and_a_released_one_is_not():
+    """Jaws closed on the target: it touches both, so opening to less than its width leaves it stuck; opened to the
+    full 0.06 m it hangs free of the fingers and nothing is reported."""
+    from uncle_exec.world import World
+
+    w = World.build("greenhouse", seed=0)
+    try:
+        w.settle(0.5)
+        plan, _ = plan_centroid_pick(w, 0)
+        b = PyBulletBackend(w, target_fruit_id=0)
+        trajs = dict(parameterize_segments(plan.segments, w.robot.limits, b.dt))
+        b.gripper(plan.finger_width)
+        for name in ("transit", "approach"):
+            b.execute(trajs[name], name)
+        b.gripper(0.0)
+        b.stop(0.2)
+        stuck = b.monitor.check_stuck(w.sim_time)
+        assert [(e.kind, e.fruit_id) for e in stuck] == [("stuck_in_jaws", 0)] and stuck[0].force > 1.0
+        b.gripper(w.robot.gripper_max_width)
+        b.stop(0.3)
+        assert w.robot.gripper_max_width > 0.05 and b.monitor.check_stuck(w.sim_time) == []
+    finally:
+        w.close()

@@ -16,7 +16,9 @@ turns them into :class:`~uncle_exec.execution.types.ContactEvent` s:
   together are not slip) during the detach pull, measured from its first step (the jaws have settled) (``lift``, ``retreat``) → ``slip`` (the fruit
   pivoting about the line between the two contacts is not sliding; its angle is logged as ``pivot_max``);
 * closed jaws holding a non-target fruit or a stem between them → ``mis_capture`` (:meth:`check_capture`);
-* a non-target fruit coming off the plant during the attempt → ``knocked_off`` (charged to this attempt).
+* a non-target fruit coming off the plant during the attempt → ``knocked_off`` (charged to this attempt);
+* the target still touching both jaws after they opened over the basket → ``stuck_in_jaws``
+  (:meth:`check_stuck`: a fruit that turned in the jaws and is wedged across their full opening).
 
 A contact episode (same kind, body, robot link and phase; gaps under 50 ms bridged) is reported
 once, with its peak force.
@@ -318,6 +320,16 @@ class ContactMonitor:
             self.events.append(ev)
             new.append(ev)
         return new
+
+    def check_stuck(self, t: float) -> list[ContactEvent]:
+        """After the jaws opened to release the target: a ``stuck_in_jaws`` event when it still touches both
+        jaws this step (the last step's :attr:`grip`), with the smaller of the two jaw forces [N]."""
+        if self.target is None or not self.grip.both:
+            return []
+        ev = ContactEvent(t, "stuck_in_jaws", self.target, f"fruit:{self.target}", "release",
+                          min(self.grip.left, self.grip.right), "fingers")
+        self.events.append(ev)
+        return [ev]
 
     def _target_events(self, t: float, phase: str, dt: float, grip: GripContact) -> list[ContactEvent]:
         new: list[ContactEvent] = []

@@ -15,7 +15,7 @@ import numpy as np
 from ..planning.trajectory import JointTrajectory
 
 ContactKind = Literal["obstacle_hit", "scene_contact", "damage", "detached", "dropped", "neighbour_damage", "slip",
-                      "mis_capture", "knocked_off"]
+                      "mis_capture", "knocked_off", "stuck_in_jaws"]
 
 
 @dataclass

@@ -330,6 +330,7 @@ class Harvester:
         backend.gripper(robot.gripper_max_width)
         # the arm holds while the fruit falls and until the plant is still, as the camera sees it (still monitored)
         rec.execution["settle"] = hold_until_still(self, self._gone(fid))
+        backend.monitor.check_stuck(world.sim_time)  # a fruit wedged across the open jaws is not released
         tracker.__exit__(None, None, None)
         backend.step_observers.remove(tracker.on_step)
         rec.execution["measured_contacts"] = tracker.measured()
@@ -370,6 +371,7 @@ class Harvester:
             rec.reason = ("damage: grip force above threshold" if rec.damage else
                           "not detached (peduncle held)" if not rec.detached else
                           "dropped during transfer" if dropped else
+                          "stuck in the open jaws" if rec.events.get("stuck_in_jaws") else
                           f"place: {rec.execution['place']}" if "place" in rec.execution else "fruit missed the basket") + tail
 
     # ------------------------------------------------------------------ the loop
