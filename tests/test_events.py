@@ -35,6 +35,21 @@ def test_knocked_off_neighbour_is_charged_to_the_running_attempt():
         w.close()
 
 
+def _close_on_fruit_0(w, target: int) -> PyBulletBackend:
+    """Plan the centroid pick of fruit 0 in ``w`` (settled 0.5 s first), tell the monitor ``target`` is the target,
+    run transit and approach, close the jaws and hold 0.2 s; the backend afterwards."""
+    w.settle(0.5)
+    plan, _ = plan_centroid_pick(w, 0)
+    b = PyBulletBackend(w, target_fruit_id=target)
+    trajs = dict(parameterize_segments(plan.segments, w.robot.limits, b.dt))
+    b.gripper(plan.finger_width)
+    for name in ("transit", "approach"):
+        b.execute(trajs[name], name)
+    b.gripper(0.0)
+    b.stop(0.2)
+    return b
+
+
 @pytest.mark.slow
 def test_jaws_closed_on_a_neighbour_squeeze_it_and_count_as_mis_capture():
     """Plan a pick of fruit 0 but tell the monitor the target is fruit 2: the jaws then squeeze a 'neighbour'
@@ -43,15 +58,8 @@ def test_jaws_closed_on_a_neighbour_squeeze_it_and_count_as_mis_capture():
 
     w = World.build("greenhouse", seed=0)
     try:
-        w.settle(0.5)
-        plan, _ = plan_centroid_pick(w, 0)
-        b = PyBulletBackend(w, target_fruit_id=2)
-        trajs = dict(parameterize_segments(plan.segments, w.robot.limits, b.dt))
-        b.gripper(plan.finger_width)
-        for name in ("transit", "approach"):
-            b.execute(trajs[name], name)
-        b.gripper(0.0)
-        b.stop(0.3)
+        b = _close_on_fruit_0(w, target=2)
+        b.stop(0.1)
         kinds = {(e.kind, e.fruit_id) for e in b.events()}
         assert ("mis_capture", 0) in kinds
         assert ("neighbour_damage", 0) in kinds
@@ -62,21 +70,13 @@ def test_jaws_closed_on_a_neighbour_squeeze_it_and_count_as_mis_capture():
 
 
 def test_a_fruit_between_open_jaws_is_stuck_and_a_released_one_is_not():
-    """Jaws closed on the target: it touches both, so opening to less than its width leaves it stuck; opened to the
-    full 0.06 m it hangs free of the fingers and nothing is reported."""
+    """Jaws closed on the target: it touches both, so it counts as stuck; opened to the full 0.06 m it hangs free of
+    the fingers and nothing is reported."""
     from uncle_exec.world import World
 
     w = World.build("greenhouse", seed=0)
     try:
-        w.settle(0.5)
-        plan, _ = plan_centroid_pick(w, 0)
-        b = PyBulletBackend(w, target_fruit_id=0)
-        trajs = dict(parameterize_segments(plan.segments, w.robot.limits, b.dt))
-        b.gripper(plan.finger_width)
-        for name in ("transit", "approach"):
-            b.execute(trajs[name], name)
-        b.gripper(0.0)
-        b.stop(0.2)
+        b = _close_on_fruit_0(w, target=0)
         stuck = b.monitor.check_stuck(w.sim_time)
         assert [(e.kind, e.fruit_id) for e in stuck] == [("stuck_in_jaws", 0)] and stuck[0].force > 1.0
         b.gripper(w.robot.gripper_max_width)
