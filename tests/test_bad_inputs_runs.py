@@ -190,8 +190,9 @@ def test_harvest_exit_status(tmp_path, capsys, records, code, words):
     recs = [_fruit(i, o, r) for i, (o, r) in enumerate(records)]
     assert errored_status(recs, tmp_path) == code
     err = " ".join(capsys.readouterr().err.split())
+    packed = "".join(err.split())  # the console may break a long path anywhere, even inside a word
     for w in words:
-        assert w in err
+        assert "".join(w.split()) in packed, (w, err)
     assert (err == "") == (code == 0)
 
 

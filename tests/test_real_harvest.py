@@ -27,6 +27,8 @@ from uncle_exec.real.harvest import REAL_OUTCOMES, RealHarvestSettings
 from uncle_exec.real.perception import record_sim_scene
 from uncle_exec.world import World, load_scenario
 
+pytestmark = pytest.mark.realtime  # the controller double streams in real time: run alone (Makefile)
+
 DOUBLES = str(Path(__file__).parent / "doubles")
 SCENARIO = "greenhouse"
 

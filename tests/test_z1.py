@@ -21,6 +21,8 @@ from uncle_exec.execution.safety import SafetyConfig
 from uncle_exec.execution.z1 import END, Z1Backend
 from uncle_exec.planning.trajectory import JointTrajectory, time_parameterize, z1_limits
 
+pytestmark = pytest.mark.realtime  # the controller double streams in real time: run alone (Makefile)
+
 DOUBLES = str(Path(__file__).parent / "doubles")
 LIM = z1_limits()
 HOME = np.zeros(6)

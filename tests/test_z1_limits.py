@@ -18,6 +18,8 @@ from uncle_exec.execution.z1_config import CONTROLLER_LIMITS_DEG, Z1Config, inte
 from uncle_exec.execution.z1_gripper import GripperMap, StallDetector, calibrate_on_arm, close_target
 from uncle_exec.planning.trajectory import time_parameterize, z1_limits
 
+pytestmark = pytest.mark.realtime  # the controller double streams in real time: run alone (Makefile)
+
 DOUBLES = str(Path(__file__).parent / "doubles")
 HOME = np.zeros(6)
 READY = np.array([0.0, 1.5, -1.0, -0.5, 0.0, 0.0])
