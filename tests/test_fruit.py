@@ -21,6 +21,9 @@ def test_meshes_are_watertight_and_outward(shapes):
         assert m.volume > 0  # outward normals
         assert s.volume() == pytest.approx(m.volume, rel=1e-9)
         np.testing.assert_allclose(s.centroid(), m.center_mass, atol=1e-9)
+        c = s.centroid()
+        c += 1.0  # the caller's copy: the shape's own centroid (computed once) is unchanged
+        np.testing.assert_allclose(s.centroid(), m.center_mass, atol=1e-9)
         assert s.surface_area() == pytest.approx(m.area, rel=1e-9)
         m.density = s.mass / m.volume
         np.testing.assert_allclose(s.inertia(), m.moment_inertia, rtol=1e-6, atol=1e-12)

@@ -132,12 +132,18 @@ class StrawberryShape:
         t = self._triangles()
         return float(np.einsum("ij,ij->i", t[:, 0], np.cross(t[:, 1], t[:, 2])).sum() / 6.0)
 
-    def centroid(self) -> np.ndarray:
-        """Solid centroid (3,) [m] in the fruit frame (uniform density)."""
+    @cached_property
+    def _centroid(self) -> np.ndarray:
         t = self._triangles()
         det = np.einsum("ij,ij->i", t[:, 0], np.cross(t[:, 1], t[:, 2]))  # 6 × signed tetra volume
         c = (det[:, None] * t.sum(axis=1)).sum(axis=0) / (4.0 * det.sum())
+        c.setflags(write=False)
         return c
+
+    def centroid(self) -> np.ndarray:
+        """Solid centroid (3,) [m] in the fruit frame (uniform density); computed once per shape (the world asks
+        for it every physics step)."""
+        return self._centroid.copy()
 
     def inertia(self) -> np.ndarray:
         """Inertia tensor (3,3) [kg m²] about the solid centroid, fruit axes, uniform density ``mass / volume``."""
