@@ -27,7 +27,6 @@ from uncle_exec.real.harvest import REAL_OUTCOMES, RealHarvestSettings
 from uncle_exec.real.perception import record_sim_scene
 from uncle_exec.world import World, load_scenario
 
-pytestmark = pytest.mark.realtime  # the controller double streams in real time: run alone (Makefile)
 
 DOUBLES = str(Path(__file__).parent / "doubles")
 SCENARIO = "greenhouse"
@@ -176,6 +175,7 @@ def sdk():
 
 
 @pytest.mark.slow
+@pytest.mark.realtime  # streams to the controller double in real time: run alone (Makefile)
 def test_a_whole_recorded_harvest_through_the_controller_double(scene, sdk, tmp_path):
     """The real-arm path in wall time (about 30 s): start at home, unfold, pick and place, holds while
     perceiving and planning and until the plant is still, return home; judged on the controller double's packet log."""
@@ -199,6 +199,7 @@ def test_a_whole_recorded_harvest_through_the_controller_double(scene, sdk, tmp_
     assert len(s["transfers"]) == len(s["holds"]) and all(t["around"] in ("neighbours", "static") for t in s["transfers"])
 
 
+@pytest.mark.realtime  # streams to the controller double in real time: run alone (Makefile)
 def test_declined_confirmation_moves_nothing(scene, sdk, tmp_path):
     mod = sdk
     sc, _, rec = scene

@@ -18,7 +18,6 @@ from uncle_exec.execution.z1_config import CONTROLLER_LIMITS_DEG, Z1Config, inte
 from uncle_exec.execution.z1_gripper import GripperMap, StallDetector, calibrate_on_arm, close_target
 from uncle_exec.planning.trajectory import time_parameterize, z1_limits
 
-pytestmark = pytest.mark.realtime  # the controller double streams in real time: run alone (Makefile)
 
 DOUBLES = str(Path(__file__).parent / "doubles")
 HOME = np.zeros(6)
@@ -116,6 +115,7 @@ def sdk():
     sys.path.remove(DOUBLES)
 
 
+@pytest.mark.realtime  # streams to the controller double in real time: run alone (Makefile)
 def test_gripper_calibration_recovers_a_nonlinear_jaw(sdk):
     ctrl = sdk.start_controller(gripper_q=-1.5)
     b = Z1Backend()
@@ -136,6 +136,7 @@ def test_gripper_calibration_recovers_a_nonlinear_jaw(sdk):
     assert err < 0.002 < err_lin  # the calibrated map is within 2 mm where the linear guess is not
 
 
+@pytest.mark.realtime  # streams to the controller double in real time: run alone (Makefile)
 def test_the_controller_double_clamps_to_its_version_and_times_out_sticky(sdk):
     ctl = sdk.ctl
     c = ctl.Controller(READY, ctl.LOWCMD, "V3.6")
