@@ -84,3 +84,46 @@ def test_a_fruit_between_open_jaws_is_stuck_and_a_released_one_is_not():
         assert w.robot.gripper_max_width > 0.05 and b.monitor.check_stuck(w.sim_time) == []
     finally:
         w.close()
+
+
+def _hold_against(b, w, fid: int, force_n: float, seconds: float):
+    """Hold the arm still in phase ``lift`` for ``seconds`` while ``force_n`` [N] pulls fruit ``fid`` (its peduncle
+    removed) out of the jaws along the TCP's approach axis; the backend's monitor measures the slip."""
+    from uncle_exec.planning.joint_trajectory import JointTrajectory
+
+    p.removeConstraint(w.fruits[fid].constraint_id, physicsClientId=w.client)
+    w.fruits[fid].constraint_id = None
+    body = w.fruits[fid].body_id
+    pull = -force_n * w.arm.tcp_pose_world()[:3, 2]  # back out of the jaws, against the approach
+
+    def push(t, phase, events):
+        pos, _ = p.getBasePositionAndOrientation(body, physicsClientId=w.client)
+        p.applyExternalForce(body, -1, pull.tolist(), pos, p.WORLD_FRAME, physicsClientId=w.client)
+
+    n = int(round(seconds / b.dt))
+    q = np.repeat(w.arm.get_q()[None], n, axis=0)
+    b.step_observers.append(push)
+    b.execute(JointTrajectory(np.arange(n) * b.dt, q, np.zeros_like(q), np.zeros_like(q), b.dt), "lift")
+    b.step_observers.remove(push)
+
+
+@pytest.mark.parametrize("force_n,slips", [(2.0, False), (30.0, True)])
+def test_slip_is_measured_at_the_pads_below_and_beyond_the_grip_capacity(force_n, slips):
+    """Jaws closed on fruit 0 at 10 N per jaw with pad friction 0.5: a 2 N pull along the approach (a fifth of the
+    2 mu N = 10 N capacity) moves it in the jaws by well under the 5 mm slip distance; a 30 N pull slides it out
+    (a ``slip`` event, the measured slip beyond 5 mm)."""
+    from uncle_exec.execution.contacts import SLIP_DISTANCE
+    from uncle_exec.world import World
+
+    w = World.build("greenhouse", seed=0)
+    try:
+        b = _close_on_fruit_0(w, target=0)
+        _hold_against(b, w, 0, force_n, 0.5)
+        kinds = [e.kind for e in b.events()]
+        assert ("slip" in kinds) == slips, (kinds, b.monitor.slip_max)
+        if slips:
+            assert b.monitor.slip_max > SLIP_DISTANCE
+        else:
+            assert b.monitor.slip_max < 0.2 * SLIP_DISTANCE
+    finally:
+        w.close()

@@ -79,6 +79,17 @@ def compression(forces: np.ndarray) -> float:
     return float(0.5 * (np.linalg.norm(f, axis=1).sum() - np.linalg.norm(f.sum(axis=0))))
 
 
+def _pose(position, quat_xyzw) -> np.ndarray:
+    """4x4 pose from a PyBullet position and quaternion, with PyBullet's own quaternion-to-matrix: the monitor's
+    per-step measures use it (a tenth of :func:`uncle_exec.geometry.make_pose`'s cost, equal to ~1e-16)."""
+    import pybullet as p
+
+    T = np.eye(4)
+    T[:3, :3] = np.reshape(p.getMatrixFromQuaternion(quat_xyzw), (3, 3))
+    T[:3, 3] = position
+    return T
+
+
 @dataclass
 class GripContact:
     """Normal force [N] of the left and right jaw on the target this step."""
@@ -108,6 +119,7 @@ class ContactMonitor:
         self.world = world
         self.client = world.client
         self.robot_body = world.arm.body_id
+        self.tcp_link = world.arm.tcp_link
         self.target = target_fruit_id
         self.damage_force = float(damage_force)
         li = world.arm.link_index
@@ -230,12 +242,20 @@ class ContactMonitor:
 
     # ------------------------------------------------------------------ capture and slip
     def _link_pose(self, link: int) -> np.ndarray:
+        """World pose (4,4) of robot ``link`` (the ``tcp`` link too) by PyBullet's forward kinematics."""
         import pybullet as p
 
-        from ..geometry import make_pose
-
         st = p.getLinkState(self.robot_body, link, computeForwardKinematics=True, physicsClientId=self.client)
-        return make_pose(st[4], st[5])
+        return _pose(st[4], st[5])
+
+    def _target_pose(self) -> np.ndarray:
+        """``World.fruit_pose`` of the target (4,4; origin at the calyx), computed for the per-step slip measure."""
+        import pybullet as p
+
+        pos, quat = p.getBasePositionAndOrientation(self.target_body, physicsClientId=self.client)
+        T = _pose(pos, quat)
+        T[:3, 3] -= T[:3, :3] @ self._target_centroid
+        return T
 
     def start_hold(self) -> None:
         """The jaws closed on the target: slip is measured from the first step of the detach pull on (once the
@@ -253,7 +273,8 @@ class ContactMonitor:
         from ..geometry import invert_pose
 
         self._slip_pending = False
-        T_f_inv = invert_pose(self.world.fruit_pose(self.target))
+        self._target_centroid = self.world.fruits[self.target].shape.centroid()
+        T_f_inv = invert_pose(self._target_pose())
         self._slip_pads = []
         for link in (self.finger_left, self.finger_right):
             cps = p.getContactPoints(bodyA=self.robot_body, bodyB=self.target_body, linkIndexA=link,
@@ -262,7 +283,7 @@ class ContactMonitor:
                 continue
             w = np.append(np.mean([np.asarray(c[6]) for c in cps], axis=0), 1.0)  # on the fruit
             self._slip_pads.append((link, (T_f_inv @ w)[:3], (invert_pose(self._link_pose(link)) @ w)[:3]))
-        self._R_ref = (invert_pose(self.world.arm.tcp_pose_world()) @ self.world.fruit_pose(self.target))[:3, :3]
+        self._R_ref = (invert_pose(self._link_pose(self.tcp_link)) @ self._target_pose())[:3, :3]
         self._slip_point = np.zeros(3) if self._slip_pads else None
 
     def _slip_update(self, t: float, phase: str) -> list[ContactEvent]:
@@ -274,13 +295,13 @@ class ContactMonitor:
             self._slip_reference()
         if self._slip_point is None:
             return []
-        T_f = self.world.fruit_pose(self.target)
+        T_f = self._target_pose()
         d = 0.0
         for link, p_fruit, p_pad in self._slip_pads:
             now = (invert_pose(self._link_pose(link)) @ T_f @ np.append(p_fruit, 1.0))[:3]
             d = max(d, float(np.linalg.norm(now - p_pad)))
         self.slip_max = max(self.slip_max, d)
-        R_rel = (invert_pose(self.world.arm.tcp_pose_world()) @ T_f)[:3, :3]
+        R_rel = (invert_pose(self._link_pose(self.tcp_link)) @ T_f)[:3, :3]
         cos = np.clip((np.trace(self._R_ref.T @ R_rel) - 1.0) / 2.0, -1.0, 1.0)
         self.pivot_max = max(self.pivot_max, float(np.degrees(np.arccos(cos))))
         if d > SLIP_DISTANCE and ("slip",) not in self._open:
