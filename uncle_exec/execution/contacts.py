@@ -209,10 +209,16 @@ class ContactMonitor:
         new: list[ContactEvent] = []
         # one query for every contact in the world, grouped by fruit (each fruit's forces, pointing into it)
         by_body: dict[int, list[np.ndarray]] = {}
+        fruit_bodies = self.world.body_to_fruit
         for c in p.getContactPoints(physicsClientId=self.client):
+            a, b = int(c[1]), int(c[2])
+            if a not in fruit_bodies and b not in fruit_bodies:
+                continue  # robot, scenery and stems among themselves: no fruit squeezed
             n, f = np.asarray(c[7]), float(c[9])
-            by_body.setdefault(int(c[1]), []).append(n * f)  # normal on B points toward A
-            by_body.setdefault(int(c[2]), []).append(-n * f)
+            if a in fruit_bodies:
+                by_body.setdefault(a, []).append(n * f)  # normal on B points toward A
+            if b in fruit_bodies:
+                by_body.setdefault(b, []).append(-n * f)
         for f in self.world.fruits:
             fid = f.fruit_id
             if fid == self.target:
