@@ -76,3 +76,25 @@ def test_aggregate_pools_planned_against_measured_contact():
     assert (r["contact_within_budget"]["k"], r["contact_within_budget"]["n"]) == (1, 3)
     assert r["contact_planned_mm"]["median"] == pytest.approx(4.0)
     assert r["contact_measured_push_mm"]["max"] == pytest.approx(12.0)
+
+
+def test_every_attempt_gets_one_label_of_where_it_went():
+    from uncle_exec.harvest.losses import attempt_label
+
+    base = {"outcome": "failed", "hits": [], "events": {}, "in_basket": False, "paper_success": False,
+            "detached": True, "hold_t_s": 1.2, "neighbour_damage": [], "mis_capture": []}
+    cases = [({"outcome": "plan_failed", "hold_t_s": None}, "refused"),
+             ({"outcome": "success", "in_basket": True, "paper_success": True}, "paper success"),
+             ({"in_basket": True, "hits": [2], "events": {"slip": 1}}, "in basket: hit + slip"),
+             ({"in_basket": True, "mis_capture": ["fruit:3"]}, "in basket: mis-capture"),
+             ({"hold_t_s": None, "detached": False, "hits": [1]}, "lost: never held after a hit"),
+             ({"detached": False}, "lost: not detached"),
+             ({"events": {"dropped": 1, "slip": 1}}, "lost: dropped"),
+             ({"events": {"stuck_in_jaws": 1}}, "lost: stuck in the jaws"),
+             ({}, "lost: missed the basket")]
+    for change, label in cases:
+        assert attempt_label({**base, **change}) == label, change
+    recs = [{"clouds": "completed", "profile": "naive", "n_fruit": 3, "n_attempted": 3, "n_success": 1, "n_hit_attempts": 1,
+             "attempts": [{**base, **cases[4][0]}, {**base, **cases[1][0]}, {**base, **cases[1][0]}]}]
+    row = {(r["clouds"], r["profile"]): r for r in aggregate(recs)}[("completed", "naive")]
+    assert row["losses"] == {"paper success": 2, "lost: never held after a hit": 1}  # most frequent first

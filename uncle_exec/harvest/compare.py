@@ -20,6 +20,8 @@ the cut is defined in :mod:`uncle_exec.harvest.hit_phase`) goes beside it: ``hit
 ``inbasket_given_hit_before_close``, ``inbasket_given_no_hit_before_close`` (and ``…_executed``), and the paper's
 criterion split the same way (``paper_success_given_…``, 0 given a hit by definition, and ``secure_given_…``: the
 criterion without its collision clause). Contacts while the fruit is held are exposure, not the paper's mechanism. The gripper is the paper's (``w40``, w = 0.04 m) unless ``--gripper w60``.
+``losses`` counts the attempts by where they went (refused, paper success, in the basket
+with a flaw, or lost and how: :mod:`uncle_exec.harvest.losses`).
 Trials are written one line each to ``compare.jsonl`` (atomic rewrite) with one record per attempt
 (hits, events, target displacement, slip), and ``--resume`` skips done ones.
 """
@@ -36,6 +38,7 @@ from ..console import emit, progress
 from ..errors import UserError
 from .contact_budget import ContactBudget
 from .hit_phase import BeforeCloseSplit
+from .losses import attempt_label
 from .trials import run_trials
 from .viz import add_viz_arguments, per_trial_viz
 
@@ -86,6 +89,7 @@ class ArmTotals:
     damaged: int = 0
     before_close: BeforeCloseSplit | None = None  # hits before the jaws held the target (hit_phase.py)
     contacts: ContactBudget | None = None  # planned against measured neighbour contact (contact_budget.py)
+    losses: dict | None = None  # attempts per label of where they went (losses.py)
 
     def row(self) -> dict:
         s_lo, s_hi = wilson(self.successes, self.attempts)
@@ -109,6 +113,7 @@ class ArmTotals:
                 "refusal_ci95": list(wilson(self.refused, n)),
                 "damage_rate": self.damaged / n if n else float("nan"),
                 "damage_ci95": list(wilson(self.damaged, n)),
+                "losses": dict(sorted((self.losses or {}).items(), key=lambda kv: (-kv[1], kv[0]))),
                 **(self.before_close or BeforeCloseSplit()).row(_rate), **(self.contacts or ContactBudget()).row(_rate)}
 
 
@@ -176,7 +181,8 @@ def _safe_trial(job: tuple) -> dict:
 
 def aggregate(records: list[dict]) -> list[dict]:
     """Pool the trials of each arm (see the module docstring); trials with an error are left out."""
-    totals = {(src, prof): ArmTotals(src, prof, events={}, before_close=BeforeCloseSplit(), contacts=ContactBudget())
+    totals = {(src, prof): ArmTotals(src, prof, events={}, before_close=BeforeCloseSplit(), contacts=ContactBudget(),
+                                     losses={})
               for src, prof in ARMS}
     for r in records:
         t = totals.get((r["clouds"], r["profile"]))
@@ -194,6 +200,8 @@ def aggregate(records: list[dict]) -> list[dict]:
         t.paper_successes += int(r.get("n_paper_success", 0))
         for a in r.get("attempts", ()):
             t.before_close.add(a)
+            label = attempt_label(a)
+            t.losses[label] = t.losses.get(label, 0) + 1
             if a["hits"]:
                 t.basket_hit += int(a["in_basket"])
             else:
@@ -295,6 +303,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
           "in basket | no hit before close", "refusals", "damage", "events", "paper success / hit"], table)
     if not args.json:
         print_contact_budget(rows)
+        print_losses(rows)
     return 0
 
 
@@ -316,3 +325,13 @@ def print_contact_budget(rows: list[dict]) -> None:
                     ["arm", "planned contacts", "push phases within budget", "whole attempt within budget",
                      "planned mm", "measured, push phases mm", "measured, whole attempt mm", "planned force N",
                      "measured force N"], table)
+
+
+def print_losses(rows: list[dict]) -> None:
+    """Where each arm's attempts went (:mod:`.losses`), one row per arm."""
+    from ..console import print_table
+
+    table = [[f'{r["clouds"]} + {r["profile"]}', r["attempts"], ", ".join(f"{k} {v}" for k, v in r["losses"].items())]
+             for r in rows if r["attempts"]]
+    if table:
+        print_table("Where the attempts went (each attempt once)", ["arm", "attempts", "labels"], table)
