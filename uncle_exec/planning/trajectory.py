@@ -242,6 +242,31 @@ def _end_correction(T: float, tau: np.ndarray, err: np.ndarray
     return c, cd, cdd, bound
 
 
+def _samples(traj: Trajectory, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Position, velocity and acceleration of a ruckig solve at 0, dt, …, duration (inclusive; the last sample at
+    the duration), each ``(n + 1, dof)``."""
+    n = max(1, int(round(traj.duration / dt)))
+    dof = traj.degrees_of_freedom
+    P, V, A = np.empty((n + 1, dof)), np.empty((n + 1, dof)), np.empty((n + 1, dof))
+    for k in range(n + 1):
+        p, v, a = traj.at_time(min(k * dt, traj.duration))
+        P[k], V[k], A[k] = p, v, a
+    return P, V, A
+
+
+def _corrected(P: np.ndarray, V: np.ndarray, A: np.ndarray, err: np.ndarray, dt: float,
+               room: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """Samples ``P, V, A`` (n + 1, d) with their end-state error ``err`` (3, d) taken out (:func:`_end_correction`),
+    or None when the correction's velocity, acceleration or jerk exceeds ``room`` (3, d) somewhere."""
+    if not np.any(err):
+        return P, V, A
+    n = len(P) - 1
+    c, cd, cdd, bound = _end_correction(n * dt, np.arange(n + 1) / n, err)
+    if np.any(bound > room):
+        return None
+    return P + c, V + cd, A + cdd
+
+
 def _sample(traj: Trajectory, start: tuple[np.ndarray, np.ndarray], end: tuple[np.ndarray, np.ndarray], dt: float,
             lim: ArrayLimits) -> tuple[np.ndarray, ...] | None:
     """Samples at 0, dt, …, duration (inclusive) of a solve from ``start`` to ``end`` (each (position,
@@ -250,20 +275,14 @@ def _sample(traj: Trajectory, start: tuple[np.ndarray, np.ndarray], end: tuple[n
     Returns ``(P, V, A)`` each ``(n + 1, 6)``, or None when the correction does not fit within the margin
     between ``lim`` and the limits the solve used.
     """
-    n = max(1, int(round(traj.duration / dt)))
-    P = np.empty((n + 1, DOF))
-    V = np.empty((n + 1, DOF))
-    A = np.empty((n + 1, DOF))
-    for k in range(n + 1):
-        p, v, a = traj.at_time(min(k * dt, traj.duration))
-        P[k], V[k], A[k] = p, v, a
+    P, V, A = _samples(traj, dt)
     err = np.stack([end[0] - P[-1], end[1] - V[-1], -A[-1]])
-    if np.any(err):
-        c, cd, cdd, bound = _end_correction(n * dt, np.arange(n + 1) / n, err)
-        if np.any(bound > LIMIT_MARGIN * np.stack([lim.velocity, lim.acceleration, lim.jerk])):
-            log.debug("end-state error %s does not fit the margin on a %.3f s edge", np.abs(err).max(axis=1), n * dt)
-            return None
-        P, V, A = P + c, V + cd, A + cdd
+    got = _corrected(P, V, A, err, dt, LIMIT_MARGIN * np.stack([lim.velocity, lim.acceleration, lim.jerk]))
+    if got is None:
+        log.debug("end-state error %s does not fit the margin on a %.3f s edge", np.abs(err).max(axis=1),
+                  (len(P) - 1) * dt)
+        return None
+    P, V, A = got
     P[0], V[0], A[0] = start[0], start[1], 0.0
     P[-1], V[-1], A[-1] = end[0], end[1], 0.0  # the correction reached them to rounding: now to the last bit
     return P, V, A
@@ -303,18 +322,13 @@ def _line(q0: np.ndarray, q1: np.ndarray, lim: ArrayLimits, dt: float) -> tuple[
         raise TrajectoryError(f"ruckig rejected the segment: {exc}") from None
     if res not in (Result.Working, Result.Finished):
         raise TrajectoryError(f"ruckig could not solve the segment ({res})")
-    n = max(1, int(round(traj.duration / dt)))
-    S = np.empty((n + 1, 3))
-    for i in range(n + 1):
-        p, v, a = traj.at_time(min(i * dt, traj.duration))
-        S[i] = p[0], v[0], a[0]
-    err = np.array([[1.0 - S[-1, 0]], [-S[-1, 1]], [-S[-1, 2]]])
-    if np.any(err):
-        c, cd, cdd, bound = _end_correction(n * dt, np.arange(n + 1) / n, err)
-        if np.any(bound[:, 0] > LIMIT_MARGIN * np.array([v_s, a_s, j_s])):
-            raise TrajectoryError(f"ruckig's end error {np.abs(err).max():.2g} on a {n * dt:.3f} s edge does not fit "
-                                  "the limit margin")
-        S += np.concatenate([c, cd, cdd], axis=1)
+    Ps, Vs, As = _samples(traj, dt)  # s, ṡ, s̈: (n + 1, 1) each
+    err = np.array([[1.0 - Ps[-1, 0]], [-Vs[-1, 0]], [-As[-1, 0]]])
+    got = _corrected(Ps, Vs, As, err, dt, LIMIT_MARGIN * np.array([[v_s], [a_s], [j_s]]))
+    if got is None:
+        raise TrajectoryError(f"ruckig's end error {np.abs(err).max():.2g} on a {(len(Ps) - 1) * dt:.3f} s edge does "
+                              "not fit the limit margin")
+    S = np.concatenate(got, axis=1)
     S[0] = 0.0, 0.0, 0.0
     S[-1] = 1.0, 0.0, 0.0
     P = q0 + np.outer(S[:, 0], d)
