@@ -300,31 +300,21 @@ class _RankedGroup:
 
 
 class ScreenLog:
-    """The grasp variants the gripper screen turned away, as (label, (stage, reason, detail)) in screening order.
-    Lazily screened groups (:class:`_RankedGroup`) add theirs when asked (:meth:`entries`, :meth:`any`)."""
+    """The grasp variants the gripper screen turned away, as (label, (stage, reason, detail)) in screening order:
+    the lazily screened groups (:class:`_RankedGroup`) of a pick, each asked for its records only when needed."""
 
     def __init__(self):
-        self._items: list = []
-
-    def append(self, record: tuple) -> None:
-        self._items.append(record)
+        self._groups: list[_RankedGroup] = []
 
     def defer(self, group: _RankedGroup) -> None:
-        self._items.append(group)
+        self._groups.append(group)
 
     def entries(self) -> list[tuple[str, tuple]]:
-        out = []
-        for it in self._items:
-            out.extend(it.screened_out() if isinstance(it, _RankedGroup) else [it])
-        return out
+        return [rec for g in self._groups for rec in g.screened_out()]
 
     def any(self) -> bool:
-        """Whether any variant was turned away (screens the deferred groups in full only when needed)."""
-        return any(not isinstance(it, _RankedGroup) or bool((it.state == 2).any()) for it in self._items) or \
-            any(it.screened_out() for it in self._items)  # (a variant found blocked already is one)
-
-    def __len__(self) -> int:
-        return len(self.entries())
+        """Whether any variant was turned away (screens the groups in full only when none was found blocked yet)."""
+        return any(bool((g.state == 2).any()) for g in self._groups) or any(g.screened_out() for g in self._groups)
 
 
 def ordered_variants(T_grasp, T_bw, profile: PlannerProfile, screen, world, screened_out: ScreenLog,
