@@ -260,7 +260,7 @@ class ContactMonitor:
 
         pos, quat = p.getBasePositionAndOrientation(self.target_body, physicsClientId=self.client)
         T = _pose(pos, quat)
-        T[:3, 3] -= T[:3, :3] @ self._target_centroid
+        T[:3, 3] -= T[:3, :3] @ self.world.fruits[self.target].shape.centroid()
         return T
 
     def start_hold(self) -> None:
@@ -279,7 +279,6 @@ class ContactMonitor:
         from ..geometry import invert_pose
 
         self._slip_pending = False
-        self._target_centroid = self.world.fruits[self.target].shape.centroid()
         T_f_inv = invert_pose(self._target_pose())
         self._slip_pads = []
         for link in (self.finger_left, self.finger_right):
