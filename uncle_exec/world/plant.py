@@ -489,9 +489,10 @@ def build_truss(plant: Plant, spec: TrussSpec, tp: TrussParams,
     g = np.array([0.0, 0.0, -gravity])
     truss = _cylinders_body(cid, [(n, a, b, tp.d_truss / 2) for n, a, b in spec.segments()], density, "truss")
     plant.stems.append(truss)
-    m_truss = p.getDynamicsInfo(truss.body_id, -1, physicsClientId=cid)[0]
+    dyn = p.getDynamicsInfo(truss.body_id, -1, physicsClientId=cid)
+    m_truss = dyn[0]
     loads = [(truss.com0, m_truss)]  # what the root carries at build: the truss and every fruit
-    truss_own = np.diag(p.getDynamicsInfo(truss.body_id, -1, physicsClientId=cid)[2])  # world-aligned at build
+    truss_own = np.diag(dyn[2])  # world-aligned at build
     fruit_own: list[np.ndarray] = []
     stiffened: dict[str, float] = {}
     constraints: dict[int, int] = {}
