@@ -71,8 +71,10 @@ def free_decay(world, removed: int, seconds: float = 8.0, window: float = 0.6, s
                floor: float = 0.1e-3) -> list[DecayResult]:
     """Remove fruit ``removed`` from its truss and measure its truss-mates' free swing (module docstring).
 
-    The world is consumed: it is left without that fruit. ``window`` must exceed the longest swing period
-    (0.6 s > the 0.37–0.59 s seen) so each window holds a peak."""
+    The world is consumed: it is left without that fruit. ``window`` must exceed the longest swing period so
+    each window holds a peak: 0.6 s exceeds the 0.37–0.59 s of the probe's hanging fruit (1.7–2.7 Hz), not the
+    0.67 s of the 1.5 Hz swing seen after a pick before the plant fix (a window may then miss its peak and read
+    low; pass a longer one)."""
     import pybullet as p
 
     world.settle(settle)
