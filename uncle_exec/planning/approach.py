@@ -157,18 +157,17 @@ PRESCREEN = 5
 has the most room at four key poses by the screen's vectorised distance bounds."""
 
 
-def _prescreen(group, T_bw, profile, screen, cap: float, keep: int):
-    """The ``keep`` variants of ``group`` whose gripper parts keep the largest lower-bound distance to the
-    obstacles at the pre-grasp pose, halfway along the approach, the grasp and the end of the lift (base
-    frame, all variants at once; ties keep the order)."""
-    T = group.T if isinstance(group, _ConeList) else np.array([v.T_world for v in group])
+def _prescreen(group: _ConeList, T_bw, profile, screen, cap: float, keep: int):
+    """The ``keep`` variants of the cone candidates ``group`` whose gripper parts keep the largest lower-bound
+    distance to the obstacles at the pre-grasp pose, halfway along the approach, the grasp and the end of the lift
+    (base frame, all variants at once; ties keep the order)."""
+    T = group.T
     a = T[:, :3, 2]
     key = np.repeat(T[:, None], 4, axis=1)
     key[:, 0, :3, 3] -= profile.standoff * a
     key[:, 1, :3, 3] -= 0.5 * profile.standoff * a
     key[:, 3, :3, 3] -= profile.lift_back * a
-    key[:, 3, 2, 3] += group.lift_up if isinstance(group, _ConeList) else \
-        np.array([getattr(v, "lift_up", profile.lift_up) for v in group])
+    key[:, 3, 2, 3] += group.lift_up
     key = T_bw @ key.reshape(-1, 4, 4)
     lb = screen.triples(key, cap).pose_min(len(key)).reshape(len(group), -1).min(axis=1)
     order = np.argsort(-np.minimum(lb, cap), kind="stable")[:keep]
